@@ -1,0 +1,7 @@
+"""Losses (TorchRL ``LossModule``) and the logits-to-reward mapping."""
+
+from torchrl_lapal.objectives.cvae import CVAELoss
+from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
+from torchrl_lapal.objectives.rewards import REWARD_FORMS, logits_to_reward
+
+__all__ = ["REWARD_FORMS", "CVAELoss", "DiscriminatorLoss", "logits_to_reward"]

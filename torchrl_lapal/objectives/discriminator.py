@@ -1,0 +1,149 @@
+"""Logits-based discriminator loss, expert vs agent, optionally through an action encoder."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.objectives import LossModule
+
+from torchrl_lapal.modules.cvae import ActionCVAE
+from torchrl_lapal.modules.discriminator import Discriminator
+
+__all__ = ["DiscriminatorLoss"]
+
+
+class DiscriminatorLoss(LossModule):
+    r"""Binary cross-entropy on logits, expert label 1, agent label 0.
+
+    .. math::
+        \mathcal L_D = \mathbb E_{E}\left[\operatorname{softplus}(-x)\right]
+                     + \mathbb E_{\pi}\left[\operatorname{softplus}(x)\right]
+                     + \lambda_{GP}\, \mathbb E_{\hat u}\left[(\lVert \nabla_{\hat u} x \rVert - c)^2\right]
+
+    which is :math:`-\left(\mathbb E_E \log D + \mathbb E_\pi \log(1 - D)\right)`, the
+    negated GAIL objective, plus an optional gradient penalty on inputs
+    :math:`\hat u` interpolated between expert and agent pairs.
+
+    With ``action_encoder`` (LAPAL) the loss reads *env* actions and encodes both
+    expert and agent pairs with the same encoder :math:`\bar a = g(s, a)` before
+    classifying :math:`(s, \bar a)`. With ``train_encoder=False`` (task-agnostic) the
+    encoding runs without gradient; with ``train_encoder=True`` (task-aware,
+    paper eq. 8) the gradient reaches the encoder as well. Without an encoder
+    (GAIL) the discriminator classifies :math:`(s, a)` directly.
+
+    Args:
+        discriminator (Discriminator): the classifier network.
+
+    Keyword Args:
+        action_encoder (ActionCVAE, optional): CVAE whose encoder maps env actions to
+            latents. Defaults to ``None`` (GAIL).
+        train_encoder (bool, optional): let the gradient reach the encoder. Defaults to ``False``.
+        gradient_penalty (float, optional): weight of the gradient penalty. Defaults to ``0``.
+        gradient_penalty_target (float, optional): target gradient norm ``c``. Defaults to ``1``.
+
+    Attributes:
+        tensor_keys: ``expert_observation``, ``expert_action``, ``agent_observation``,
+            ``agent_action`` (defaults: those names), settable with :meth:`set_keys`.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> loss = DiscriminatorLoss(Discriminator(4, 2, num_cells=(16,)))
+        >>> data = TensorDict(
+        ...     expert_observation=torch.randn(8, 4), expert_action=torch.randn(8, 2),
+        ...     agent_observation=torch.randn(8, 4), agent_action=torch.randn(8, 2),
+        ...     batch_size=[8])
+        >>> out = loss(data)
+        >>> sorted(k for k in out.keys() if k.startswith("loss"))
+        ['loss_discriminator']
+        >>> 0 <= float(out["accuracy_expert"]) <= 1
+        True
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Configurable tensordict keys.
+
+        Attributes:
+            expert_observation (NestedKey): expert states. Defaults to ``"expert_observation"``.
+            expert_action (NestedKey): expert (env) actions. Defaults to ``"expert_action"``.
+            agent_observation (NestedKey): agent states. Defaults to ``"agent_observation"``.
+            agent_action (NestedKey): agent (env) actions. Defaults to ``"agent_action"``.
+        """
+
+        expert_observation: NestedKey = "expert_observation"
+        expert_action: NestedKey = "expert_action"
+        agent_observation: NestedKey = "agent_observation"
+        agent_action: NestedKey = "agent_action"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+
+    def __init__(
+        self,
+        discriminator: Discriminator,
+        *,
+        action_encoder: ActionCVAE | None = None,
+        train_encoder: bool = False,
+        gradient_penalty: float = 0.0,
+        gradient_penalty_target: float = 1.0,
+    ) -> None:
+        super().__init__()
+        if train_encoder and action_encoder is None:
+            raise ValueError("train_encoder=True needs an action_encoder")
+        if gradient_penalty < 0:
+            raise ValueError(f"gradient_penalty must be >= 0, got {gradient_penalty}")
+        self.discriminator = discriminator
+        self.action_encoder = action_encoder
+        self.train_encoder = train_encoder
+        self.gradient_penalty = gradient_penalty
+        self.gradient_penalty_target = gradient_penalty_target
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        pass
+
+    def discriminator_input(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """The action the discriminator sees: the latent ``g(s, a)`` with an encoder, else ``a``."""
+        if self.action_encoder is None:
+            return action
+        with torch.set_grad_enabled(self.train_encoder and torch.is_grad_enabled()):
+            return self.action_encoder.encode(observation, action)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        keys = self.tensor_keys
+        obs_e = tensordict.get(keys.expert_observation)
+        obs_a = tensordict.get(keys.agent_observation)
+        act_e = self.discriminator_input(obs_e, tensordict.get(keys.expert_action))
+        act_a = self.discriminator_input(obs_a, tensordict.get(keys.agent_action))
+        logits_e = self.discriminator(obs_e, act_e)
+        logits_a = self.discriminator(obs_a, act_a)
+        loss = F.softplus(-logits_e).mean() + F.softplus(logits_a).mean()
+        out = {
+            "loss_discriminator": loss,
+            "accuracy_expert": (logits_e > 0).float().mean().detach(),
+            "accuracy_agent": (logits_a < 0).float().mean().detach(),
+            "logits_expert": logits_e.detach().mean(),
+            "logits_agent": logits_a.detach().mean(),
+        }
+        if self.gradient_penalty > 0:
+            penalty = self._gradient_penalty(obs_e, act_e, obs_a, act_a)
+            out["loss_gradient_penalty"] = self.gradient_penalty * penalty
+        return TensorDict(out, batch_size=[])
+
+    def _gradient_penalty(
+        self, obs_e: torch.Tensor, act_e: torch.Tensor, obs_a: torch.Tensor, act_a: torch.Tensor
+    ) -> torch.Tensor:
+        dtype = act_e.dtype
+        n = min(obs_e.shape[0], obs_a.shape[0])
+        expert = torch.cat([obs_e[:n].to(dtype), act_e[:n]], -1).detach()
+        agent = torch.cat([obs_a[:n].to(dtype), act_a[:n]], -1).detach()
+        eps = torch.rand(n, 1, dtype=dtype, device=expert.device)
+        mixed = (eps * expert + (1 - eps) * agent).requires_grad_(True)
+        d_obs = obs_e.shape[-1]
+        logits = self.discriminator(mixed[..., :d_obs], mixed[..., d_obs:])
+        (grad,) = torch.autograd.grad(logits.sum(), mixed, create_graph=True)
+        return (grad.norm(dim=-1) - self.gradient_penalty_target).pow(2).mean()
