@@ -11,7 +11,12 @@ from torchrl.objectives import LossModule
 
 from torchrl_lapal.modules.cvae import ActionCVAE
 
-__all__ = ["CVAELoss"]
+__all__ = ["CVAELoss", "gaussian_kl"]
+
+
+def gaussian_kl(mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+    """``KL(N(mean, std^2) || N(0, I))`` summed over the last dimension."""
+    return 0.5 * (mean.pow(2) + std.pow(2) - 1 - 2 * torch.log(std)).sum(-1)
 
 
 class CVAELoss(LossModule):
@@ -75,7 +80,7 @@ class CVAELoss(LossModule):
         action = tensordict.get(self.tensor_keys.action).to(self.cvae.action_loc.dtype)
         recon, mean, std = self.cvae(obs, action)
         sq_err = (recon - action).pow(2).sum(-1)
-        kl = 0.5 * (mean.pow(2) + std.pow(2) - 1 - 2 * torch.log(std)).sum(-1)
+        kl = gaussian_kl(mean, std)
         return TensorDict(
             {
                 "loss_reconstruction": sq_err.mean(),

@@ -1,0 +1,244 @@
+"""Expert demonstrations: collect, save (memory-mapped, no pickle) and load with validation."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+__all__ = [
+    "DemonstrationError",
+    "collect_demonstrations",
+    "load_demonstrations",
+    "save_demonstrations",
+]
+
+FORMAT_VERSION = 1
+_METADATA = "demonstrations.json"
+_DATA = "data"
+REQUIRED_KEYS = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+    "episode",
+)
+
+
+class DemonstrationError(ValueError):
+    """A demonstration file is missing, incomplete or corrupt."""
+
+
+def collect_demonstrations(
+    env: EnvBase,
+    policy: Callable[[TensorDictBase], TensorDictBase],
+    num_episodes: int,
+    *,
+    max_steps: int = 1000,
+    exploration_type: ExplorationType = ExplorationType.DETERMINISTIC,
+) -> TensorDict:
+    """Rolls out ``policy`` for ``num_episodes`` episodes and returns flat transitions.
+
+    ``env`` may be batched (``batch_size=[B]``): ``ceil(num_episodes / B)`` rollouts
+    of up to ``max_steps`` steps are run and exactly ``num_episodes`` episodes kept.
+    Each rollout stops at the first done of each sub-env (``break_when_any_done``
+    is off, steps after a sub-env's first done are dropped).
+
+    Args:
+        env (EnvBase): the env, batched or not.
+        policy (callable): a TensorDict policy writing ``"action"``.
+        num_episodes (int): episodes to keep.
+
+    Keyword Args:
+        max_steps (int, optional): rollout length cap. Defaults to ``1000``.
+        exploration_type (ExplorationType, optional): Defaults to ``DETERMINISTIC``.
+
+    Returns:
+        A TensorDict with batch ``[num_transitions]``: ``observation``, ``action``,
+        ``("next", ...)`` entries and ``episode`` (int64 episode index).
+
+    Examples:
+        >>> from tensordict.nn import TensorDictModule
+        >>> from torchrl_lapal import ArmReachEnv, ArmReachExpert
+        >>> env = ArmReachEnv(4, batch_size=[4], horizon=10, seed=0)
+        >>> expert = TensorDictModule(ArmReachExpert(env.link_lengths), ["observation"], ["action"])
+        >>> demos = collect_demonstrations(env, expert, num_episodes=6)
+        >>> demos.batch_size, int(demos["episode"].max())
+        (torch.Size([60]), 5)
+    """
+    if num_episodes < 1:
+        raise ValueError(f"num_episodes must be >= 1, got {num_episodes}")
+    n_par = env.batch_size.numel() if env.batch_size else 1
+    episodes: list[TensorDictBase] = []
+    with torch.no_grad(), set_exploration_type(exploration_type):
+        for _ in range(math.ceil(num_episodes / n_par)):
+            data = env.rollout(max_steps, policy, break_when_any_done=False, auto_reset=True)
+            data = data.reshape(-1, data.shape[-1]) if data.ndim > 1 else data.unsqueeze(0)
+            done = data["next", "done"].squeeze(-1)
+            for i in range(data.shape[0]):
+                ends = done[i].nonzero()
+                length = int(ends[0]) + 1 if len(ends) else data.shape[1]
+                episodes.append(data[i, :length])
+                if len(episodes) == num_episodes:
+                    break
+    keep = list(REQUIRED_KEYS[:-1])
+    out = []
+    for idx, ep in enumerate(episodes):
+        ep = ep.select(*keep, strict=True)
+        ep.set("episode", torch.full(ep.batch_size, idx, dtype=torch.long))
+        out.append(ep)
+    return torch.cat(out, 0).contiguous()
+
+
+def episode_returns(demos: TensorDictBase, reward_key=("next", "reward")) -> torch.Tensor:
+    """Sum of ``reward_key`` per episode, in episode order."""
+    episode = demos["episode"]
+    n = int(episode.max()) + 1
+    return torch.zeros(n, dtype=torch.float64).index_add_(
+        0, episode, demos[reward_key].reshape(-1).to(torch.float64)
+    )
+
+
+def save_demonstrations(
+    demos: TensorDictBase, path: str | Path, *, metadata: dict | None = None
+) -> Path:
+    """Writes demonstrations to a folder as memory-mapped tensors plus a JSON metadata file.
+
+    No pickle is involved: the format is TensorDict's memmap layout (raw tensor
+    files and JSON). The metadata records the format version, shapes and dtypes
+    (checked on load) and whatever the caller adds (env id, seed, returns).
+
+    Examples:
+        >>> import tempfile, torch
+        >>> from tensordict import TensorDict
+        >>> demos = TensorDict({"observation": torch.zeros(4, 3), "action": torch.zeros(4, 2),
+        ...     ("next", "observation"): torch.zeros(4, 3), ("next", "reward"): torch.zeros(4, 1),
+        ...     ("next", "done"): torch.zeros(4, 1, dtype=torch.bool),
+        ...     ("next", "terminated"): torch.zeros(4, 1, dtype=torch.bool),
+        ...     "episode": torch.zeros(4, dtype=torch.long)}, batch_size=[4])
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     _ = save_demonstrations(demos, d + "/demos", metadata={"env": "toy"})
+        ...     load_demonstrations(d + "/demos").batch_size
+        torch.Size([4])
+    """
+    path = Path(path)
+    _validate(demos, source=str(path))
+    path.mkdir(parents=True, exist_ok=True)
+    demos.memmap(path / _DATA, num_threads=0)
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "num_transitions": int(demos.batch_size[0]),
+        "num_episodes": int(demos["episode"].max()) + 1,
+        "observation_dim": int(demos["observation"].shape[-1]),
+        "action_dim": int(demos["action"].shape[-1]),
+        "dtypes": {_key_str(k): str(demos.get(k).dtype) for k in REQUIRED_KEYS},
+        **(metadata or {}),
+    }
+    (path / _METADATA).write_text(json.dumps(meta, indent=2))
+    return path
+
+
+def load_demonstrations(
+    path: str | Path,
+    *,
+    observation_dim: int | None = None,
+    action_dim: int | None = None,
+) -> TensorDict:
+    """Loads and validates demonstrations written by :func:`save_demonstrations`.
+
+    Raises :class:`DemonstrationError` with a message naming the problem when the
+    folder or its metadata is missing, the format version is unknown, a required
+    key is absent, shapes or dtypes disagree (with each other, with the metadata,
+    or with ``observation_dim``/``action_dim``), or any value is NaN or infinite.
+
+    Examples:
+        >>> load_demonstrations("/nonexistent/demos")
+        Traceback (most recent call last):
+        ...
+        torchrl_lapal.data.demonstrations.DemonstrationError: no demonstrations at /nonexistent/demos (missing demonstrations.json)
+    """
+    path = Path(path)
+    meta_file = path / _METADATA
+    if not meta_file.is_file():
+        raise DemonstrationError(f"no demonstrations at {path} (missing {_METADATA})")
+    try:
+        meta = json.loads(meta_file.read_text())
+    except json.JSONDecodeError as err:
+        raise DemonstrationError(f"{meta_file}: metadata is not valid JSON ({err})") from err
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise DemonstrationError(
+            f"{meta_file}: unsupported format_version {meta.get('format_version')!r} "
+            f"(this version reads {FORMAT_VERSION})"
+        )
+    try:
+        demos = TensorDict.load_memmap(path / _DATA)
+    except Exception as err:
+        raise DemonstrationError(f"{path}: tensor data could not be read ({type(err).__name__}: {err})") from err
+    _validate(demos, source=str(path), meta=meta)
+    for name, want in (("observation", observation_dim), ("action", action_dim)):
+        got = demos[name].shape[-1]
+        if want is not None and got != want:
+            raise DemonstrationError(f"{path}: '{name}' has dimension {got}, expected {want}")
+    return demos.to_tensordict()
+
+
+def _key_str(key) -> str:
+    return ".".join(key) if isinstance(key, tuple) else key
+
+
+def _validate(demos: TensorDictBase, *, source: str, meta: dict | None = None) -> None:
+    if demos.batch_dims != 1 or demos.batch_size[0] == 0:
+        raise DemonstrationError(
+            f"{source}: expected a non-empty flat batch of transitions, got batch_size {tuple(demos.batch_size)}"
+        )
+    keys = set(demos.keys(True, True))
+    for key in REQUIRED_KEYS:
+        if key not in keys:
+            raise DemonstrationError(f"{source}: missing key {_key_str(key)!r}")
+    n = demos.batch_size[0]
+    obs, next_obs = demos["observation"], demos["next", "observation"]
+    if obs.shape != next_obs.shape:
+        raise DemonstrationError(
+            f"{source}: 'observation' {tuple(obs.shape)} and 'next.observation' "
+            f"{tuple(next_obs.shape)} differ in shape"
+        )
+    for key in REQUIRED_KEYS:
+        value = demos.get(key)
+        name = _key_str(key)
+        if key in ("episode",):
+            if value.dtype != torch.long or value.shape != (n,):
+                raise DemonstrationError(f"{source}: {name!r} must be int64 of shape ({n},)")
+        elif key[-1] in ("done", "terminated"):
+            if value.dtype != torch.bool:
+                raise DemonstrationError(f"{source}: {name!r} must be bool, got {value.dtype}")
+        else:
+            if not value.dtype.is_floating_point:
+                raise DemonstrationError(f"{source}: {name!r} must be floating point, got {value.dtype}")
+            if not bool(torch.isfinite(value).all()):
+                bad = int((~torch.isfinite(value)).sum())
+                raise DemonstrationError(f"{source}: {name!r} holds {bad} non-finite values (NaN or inf)")
+    if meta is not None:
+        if meta.get("num_transitions") != n:
+            raise DemonstrationError(
+                f"{source}: metadata says {meta.get('num_transitions')} transitions, data holds {n}"
+            )
+        for name in ("observation", "action"):
+            want = meta.get(f"{name}_dim")
+            if want is not None and demos[name].shape[-1] != want:
+                raise DemonstrationError(
+                    f"{source}: {name!r} has dimension {demos[name].shape[-1]}, metadata says {want}"
+                )
+        for name, dtype in meta.get("dtypes", {}).items():
+            key = tuple(name.split(".")) if "." in name else name
+            if str(demos.get(key).dtype) != dtype:
+                raise DemonstrationError(
+                    f"{source}: {name!r} has dtype {demos.get(key).dtype}, metadata says {dtype}"
+                )

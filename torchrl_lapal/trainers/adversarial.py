@@ -1,0 +1,178 @@
+"""Discriminator schedule and reward relabelling, for a plain loop or TorchRL's trainer."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.data import ReplayBuffer
+from torchrl.envs.transforms import Transform
+from torchrl.trainers import TrainerHookBase
+
+from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
+
+__all__ = ["AdversarialRewardUpdater", "DiscriminatorHook"]
+
+
+class AdversarialRewardUpdater:
+    """Updates the discriminator on a frame schedule and relabels agent batches.
+
+    Call it on every sampled agent batch with the number of env frames collected
+    so far: it performs ``floor(frames / update_every_frames)`` discriminator
+    updates in total (catching up if several are due), each on the agent batch
+    and a fresh expert batch, then writes the current discriminator's reward
+    into the batch with ``reward_transform``. The paper's default is one update
+    per 256 env steps.
+
+    Args:
+        loss (DiscriminatorLoss): the discriminator objective (its keys
+            ``expert_*``/``agent_*`` are filled from the batches below).
+        optimizer (torch.optim.Optimizer): optimiser over the parameters the
+            discriminator step may move (discriminator, plus encoder in task-aware mode).
+        expert_buffer (ReplayBuffer): samples expert transitions.
+        reward_transform (Transform): relabels a sampled batch (for example a
+            :class:`~torchrl_lapal.DiscriminatorReward`, possibly in a ``Compose``).
+
+    Keyword Args:
+        update_every_frames (int, optional): env frames per discriminator update.
+            Defaults to ``256``.
+        agent_observation_key (NestedKey, optional): Defaults to ``"observation"``.
+        agent_action_key (NestedKey, optional): env action of agent transitions
+            (``("next", "env_action")`` behind a :class:`~torchrl_lapal.LatentActionTransform`).
+            Defaults to ``"action"``.
+        expert_observation_key (NestedKey, optional): Defaults to ``"observation"``.
+        expert_action_key (NestedKey, optional): Defaults to ``"action"``.
+        max_grad_norm (float, optional): gradient-norm clip (authors: 10). Defaults to ``10.0``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> from torchrl_lapal import Discriminator, DiscriminatorLoss, DiscriminatorReward
+        >>> disc = Discriminator(3, 2, num_cells=(16,))
+        >>> expert = TensorDictReplayBuffer(storage=LazyTensorStorage(100), batch_size=8)
+        >>> _ = expert.extend(TensorDict(observation=torch.randn(100, 3),
+        ...                              action=torch.ones(100, 2), batch_size=[100]))
+        >>> updater = AdversarialRewardUpdater(
+        ...     DiscriminatorLoss(disc), torch.optim.Adam(disc.parameters(), 1e-3), expert,
+        ...     DiscriminatorReward(disc), update_every_frames=4)
+        >>> batch = TensorDict({"observation": torch.randn(8, 3), "action": -torch.ones(8, 2),
+        ...                     ("next", "reward"): torch.zeros(8, 1)}, batch_size=[8])
+        >>> batch = updater(batch, frames=8)  # two updates are due at 8 frames
+        >>> updater.num_updates, batch["next", "env_reward"].shape
+        (2, torch.Size([8, 1]))
+    """
+
+    def __init__(
+        self,
+        loss: DiscriminatorLoss,
+        optimizer: torch.optim.Optimizer,
+        expert_buffer: ReplayBuffer,
+        reward_transform: Transform,
+        *,
+        update_every_frames: int = 256,
+        agent_observation_key: NestedKey = "observation",
+        agent_action_key: NestedKey = "action",
+        expert_observation_key: NestedKey = "observation",
+        expert_action_key: NestedKey = "action",
+        max_grad_norm: float | None = 10.0,
+    ) -> None:
+        if update_every_frames < 1:
+            raise ValueError(f"update_every_frames must be >= 1, got {update_every_frames}")
+        self.loss = loss
+        self.optimizer = optimizer
+        self.expert_buffer = expert_buffer
+        self.reward_transform = reward_transform
+        self.update_every_frames = update_every_frames
+        self.agent_keys = (agent_observation_key, agent_action_key)
+        self.expert_keys = (expert_observation_key, expert_action_key)
+        self.max_grad_norm = max_grad_norm
+        self.num_updates = 0
+        self.last_metrics: TensorDictBase | None = None
+        self._params = [p for g in optimizer.param_groups for p in g["params"]]
+
+    def update(self, agent_batch: TensorDictBase) -> TensorDictBase:
+        """One discriminator step on ``agent_batch`` and a fresh expert batch."""
+        expert = self.expert_buffer.sample()
+        n = min(expert.shape[0], agent_batch.shape[0])
+        keys = self.loss.tensor_keys
+        data = TensorDict(
+            {
+                keys.expert_observation: expert.get(self.expert_keys[0])[:n],
+                keys.expert_action: expert.get(self.expert_keys[1])[:n],
+                keys.agent_observation: agent_batch.get(self.agent_keys[0])[:n],
+                keys.agent_action: agent_batch.get(self.agent_keys[1])[:n],
+            },
+            batch_size=[n],
+        )
+        self.loss.train()
+        out = self.loss(data)
+        total = sum(v for k, v in out.items() if k.startswith("loss_"))
+        self.optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        if self.max_grad_norm is not None:
+            torch.nn.utils.clip_grad_norm_(self._params, self.max_grad_norm)
+        self.optimizer.step()
+        self.num_updates += 1
+        self.last_metrics = out.detach()
+        return out
+
+    def maybe_update(self, agent_batch: TensorDictBase, frames: int) -> int:
+        """Runs the discriminator updates due at ``frames``; returns how many ran."""
+        due = frames // self.update_every_frames - self.num_updates
+        for _ in range(max(due, 0)):
+            self.update(agent_batch)
+        return max(due, 0)
+
+    def relabel(self, batch: TensorDictBase) -> TensorDictBase:
+        """Writes the current discriminator's reward into ``batch``."""
+        return self.reward_transform(batch)
+
+    def __call__(self, batch: TensorDictBase, frames: int) -> TensorDictBase:
+        self.maybe_update(batch, frames)
+        return self.relabel(batch)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"optimizer": self.optimizer.state_dict(), "num_updates": self.num_updates}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.optimizer.load_state_dict(state_dict["optimizer"])
+        self.num_updates = int(state_dict["num_updates"])
+
+
+class DiscriminatorHook(TrainerHookBase):
+    """Runs an :class:`AdversarialRewardUpdater` inside a TorchRL ``Trainer``.
+
+    Registered on ``process_optim_batch``, it updates the discriminator on the
+    updater's schedule (counting ``trainer.collected_frames``) and relabels each
+    sampled batch before the SAC loss sees it.
+
+    Args:
+        updater (AdversarialRewardUpdater): the schedule and relabelling.
+
+    Examples:
+        >>> hook = DiscriminatorHook.__new__(DiscriminatorHook)
+        >>> isinstance(hook, TrainerHookBase)
+        True
+    """
+
+    def __init__(self, updater: AdversarialRewardUpdater) -> None:
+        self.updater = updater
+        self._trainer: Any = None
+
+    def __call__(self, batch: TensorDictBase) -> TensorDictBase:
+        frames = self._trainer.collected_frames if self._trainer is not None else 0
+        return self.updater(batch, frames)
+
+    def register(self, trainer, name: str = "discriminator") -> None:
+        self._trainer = trainer
+        trainer.register_op("process_optim_batch", self)
+        trainer.register_module(name, self)
+
+    def state_dict(self) -> dict[str, Any]:
+        return self.updater.state_dict()
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.updater.load_state_dict(state_dict)

@@ -1,0 +1,168 @@
+"""Building blocks of the LAPAL/GAIL pipeline: env and expert factories, CVAE pre-training, evaluation."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import DoubleToFloat, EnvBase, GymEnv, SerialEnv, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tqdm.auto import tqdm
+
+from torchrl_lapal.data.policies import load_policy
+from torchrl_lapal.envs.arm_reach import ArmReachEnv, ArmReachExpert
+from torchrl_lapal.modules.cvae import ActionCVAE
+from torchrl_lapal.objectives.cvae import CVAELoss, gaussian_kl
+
+__all__ = [
+    "evaluate_policy",
+    "is_arm_reach",
+    "make_base_env",
+    "make_expert_policy",
+    "random_policy",
+    "train_cvae",
+]
+
+_ARM_REACH = re.compile(r"^ArmReach(?:-(\d+))?$")
+
+
+def is_arm_reach(env_name: str) -> bool:
+    """Whether ``env_name`` names the ``ArmReach`` task (``ArmReach`` or ``ArmReach-<N>``)."""
+    return _ARM_REACH.match(env_name) is not None
+
+
+def make_base_env(
+    env_name: str,
+    *,
+    num_envs: int = 1,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+    num_joints: int | None = None,
+    env_kwargs: dict | None = None,
+) -> EnvBase:
+    """The env without LAPAL transforms: ``ArmReach[-N]`` (batched in torch) or a gymnasium id.
+
+    Gymnasium envs are wrapped with ``DoubleToFloat``; ``num_envs > 1`` builds a
+    ``SerialEnv``. ``ArmReach`` takes its joint count from ``ArmReach-<N>`` or
+    ``num_joints`` (default 10).
+
+    Examples:
+        >>> make_base_env("ArmReach-3", num_envs=4).batch_size
+        torch.Size([4])
+    """
+    env_kwargs = dict(env_kwargs or {})
+    match = _ARM_REACH.match(env_name)
+    if match:
+        n = int(match.group(1)) if match.group(1) else (num_joints or 10)
+        return ArmReachEnv(n, batch_size=[num_envs], seed=seed, device=device, **env_kwargs)
+
+    def make_one() -> EnvBase:
+        return TransformedEnv(GymEnv(env_name, device=device, **env_kwargs), DoubleToFloat())
+
+    env = make_one() if num_envs == 1 else SerialEnv(num_envs, make_one)
+    env.set_seed(seed)
+    return env
+
+
+def make_expert_policy(env_name: str, base_env: EnvBase, expert_path: str | None = None) -> TensorDictModule:
+    """The expert: analytic IK for ``ArmReach``, else a policy file saved by ``save_policy``."""
+    if is_arm_reach(env_name):
+        assert isinstance(base_env, ArmReachEnv)
+        net = ArmReachExpert(
+            base_env.link_lengths, dt=base_env.dt, max_joint_speed=base_env.max_joint_speed
+        )
+        return TensorDictModule(net, in_keys=["observation"], out_keys=["action"])
+    if not expert_path:
+        raise ValueError(
+            f"env {env_name!r} has no built-in expert: pass expert_path=<file saved by save_policy>"
+        )
+    return load_policy(expert_path)
+
+
+def random_policy(env: EnvBase) -> Callable[[TensorDictBase], TensorDictBase]:
+    """Uniform random actions from ``env.action_spec``."""
+
+    def policy(td: TensorDictBase) -> TensorDictBase:
+        return td.set("action", env.action_spec.rand())
+
+    return policy
+
+
+def evaluate_policy(
+    env: EnvBase,
+    policy: Callable[[TensorDictBase], TensorDictBase],
+    *,
+    num_episodes: int,
+    max_steps: int = 1000,
+    reward_key=("next", "reward"),
+) -> tuple[float, float]:
+    """Mean and std of the undiscounted return over ``num_episodes`` deterministic episodes.
+
+    Batched envs run their sub-envs in parallel; each episode counts up to its first done.
+
+    Examples:
+        >>> env = make_base_env("ArmReach-3", num_envs=4, seed=0)
+        >>> mean, std = evaluate_policy(env, random_policy(env), num_episodes=4, max_steps=50)
+        >>> mean < 0
+        True
+    """
+    returns: list[torch.Tensor] = []
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        while len(returns) < num_episodes:
+            data = env.rollout(max_steps, policy, break_when_any_done=False, auto_reset=True)
+            data = data.reshape(-1, data.shape[-1]) if data.ndim > 1 else data.unsqueeze(0)
+            done = data["next", "done"].squeeze(-1)
+            # Mask out everything after each sub-env's first done.
+            alive = (done.long().cumsum(-1) - done.long()) == 0
+            rewards = data.get(reward_key).squeeze(-1) * alive
+            returns.extend(rewards.sum(-1).double().unbind(0))
+    r = torch.stack(returns[:num_episodes])
+    return float(r.mean()), float(r.std(unbiased=False))
+
+
+def train_cvae(
+    cvae: ActionCVAE,
+    demos: TensorDictBase,
+    *,
+    iterations: int,
+    batch_size: int = 256,
+    lr: float = 3e-4,
+    beta: float = 1e-3,
+    observation_key="observation",
+    action_key="action",
+    progress: bool = True,
+) -> dict[str, float]:
+    """Pre-trains the CVAE on expert ``(observation, action)`` pairs (Algorithm 1, line 3).
+
+    Returns the final reconstruction MSE (per action dimension) and KL, measured
+    on the whole demonstration set with the deterministic encoder.
+    """
+    loss_fn = CVAELoss(cvae, beta=beta)
+    loss_fn.set_keys(observation=observation_key, action=action_key)
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(demos.shape[0]), batch_size=batch_size
+    )
+    buffer.extend(demos.select(observation_key, action_key))
+    optim = torch.optim.Adam(cvae.parameters(), lr=lr)
+    cvae.train()
+    bar = tqdm(range(iterations), desc="CVAE", disable=not progress, mininterval=1.0)
+    for it in bar:
+        out = loss_fn(buffer.sample())
+        loss = out["loss_reconstruction"] + out["loss_kl"]
+        optim.zero_grad(set_to_none=True)
+        loss.backward()
+        optim.step()
+        if it % 200 == 0:
+            bar.set_postfix(mse=f"{float(out['reconstruction_mse']):.4f}", kl=f"{float(out['kl']):.2f}")
+    cvae.eval()
+    with torch.no_grad():
+        obs, act = demos[observation_key], demos[action_key].to(cvae.action_loc.dtype)
+        recon = cvae.decode(obs, cvae.encode(obs, act))
+        mse = float((recon - act).pow(2).mean())
+        mean, std = cvae.posterior(obs, act)
+        kl = float(gaussian_kl(mean, std).mean())
+    return {"reconstruction_mse": mse, "kl": kl}
