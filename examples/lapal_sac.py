@@ -67,6 +67,7 @@ class Config:
     device: str = opt("cpu", "torch device of networks, buffers and envs")
     threads: int = opt(2, "torch CPU threads")
     num_demos: int = opt(64, "expert episodes")
+    demo_noise: float = opt(0.03, "ArmReach demonstrator's task-space noise (fraction of reach per step)")
     max_episode_steps: int = opt(1000, "rollout cap for demos and evaluation")
     total_frames: int = opt(40_000, "env frames of adversarial training")
     num_envs: int = opt(8, "envs stepped together by the collector")
@@ -78,6 +79,7 @@ class Config:
     gamma: float = opt(0.99, "discount")
     tau: float = opt(0.005, "target network soft-update rate")
     lr: float = opt(3e-4, "actor, critic and alpha learning rate")
+    alpha_init: float = opt(0.05, "initial SAC entropy coefficient (tuned automatically after)")
     actor_cells: tuple[int, ...] = opt((256, 256, 256), "actor hidden sizes (paper)")
     critic_cells: tuple[int, ...] = opt((256, 256), "critic hidden sizes (paper)")
     latent_dim: int = opt(4, "latent action dimension (paper: 4)")
@@ -114,7 +116,7 @@ def main(cfg: Config) -> dict:
     # ---- expert and demonstrations --------------------------------------------------
     demo_env = make_base_env(cfg.env, num_envs=cfg.num_demos if is_arm_reach(cfg.env) else 1,
                              seed=cfg.seed + 1000, **env_kw)
-    expert = make_expert_policy(cfg.env, demo_env, cfg.expert_path)
+    expert = make_expert_policy(cfg.env, demo_env, cfg.expert_path, noise_std=cfg.demo_noise)
     demos = collect_demonstrations(demo_env, expert, cfg.num_demos, max_steps=cfg.max_episode_steps)
     demo_return = float(episode_returns(demos).mean())
     obs_dim = demos["observation"].shape[-1]
@@ -151,7 +153,8 @@ def main(cfg: Config) -> dict:
     critic = make_sac_critic(obs_dim, policy_dim, num_cells=cfg.critic_cells).to(cfg.device)
     with torch.no_grad():
         actor(collect_env.fake_tensordict().reshape(-1)[:1])
-    sac = SACLoss(actor, critic, num_qvalue_nets=2, alpha_init=1.0, target_entropy="auto")
+    sac = SACLoss(actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init,
+                  target_entropy="auto")
     sac.make_value_estimator(gamma=cfg.gamma)
     target_updater = SoftUpdate(sac, tau=cfg.tau)
     sac_optim = torch.optim.Adam(sac.parameters(), lr=cfg.lr)
@@ -212,7 +215,7 @@ def main(cfg: Config) -> dict:
             metrics = {"eval/return": mean, "eval/normalized_return": normalize(mean, expert_return, random_return),
                        "train/updates": updates, "train/updates_per_s": updates / (time.time() - t_train)}
             if updates:
-                metrics.update({f"sac/{k}": float(v) for k, v in losses.items()})
+                metrics.update({f"sac/{k}": float(v.detach()) for k, v in losses.items()})
             if updater.last_metrics is not None:
                 metrics.update({f"discriminator/{k}": float(v) for k, v in updater.last_metrics.items()})
             log(logger, metrics, frames)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from collections.abc import Callable
@@ -140,6 +141,7 @@ def save_demonstrations(
         "observation_dim": int(demos["observation"].shape[-1]),
         "action_dim": int(demos["action"].shape[-1]),
         "dtypes": {_key_str(k): str(demos.get(k).dtype) for k in REQUIRED_KEYS},
+        "sha256": {_key_str(k): _digest(demos.get(k)) for k in REQUIRED_KEYS},
         **(metadata or {}),
     }
     (path / _METADATA).write_text(json.dumps(meta, indent=2))
@@ -157,7 +159,9 @@ def load_demonstrations(
     Raises :class:`DemonstrationError` with a message naming the problem when the
     folder or its metadata is missing, the format version is unknown, a required
     key is absent, shapes or dtypes disagree (with each other, with the metadata,
-    or with ``observation_dim``/``action_dim``), or any value is NaN or infinite.
+    or with ``observation_dim``/``action_dim``), any value is NaN or infinite, or
+    a tensor does not match the SHA-256 recorded at save time (truncated or
+    modified file).
 
     Examples:
         >>> load_demonstrations("/nonexistent/demos")
@@ -188,6 +192,10 @@ def load_demonstrations(
         if want is not None and got != want:
             raise DemonstrationError(f"{path}: '{name}' has dimension {got}, expected {want}")
     return demos.to_tensordict()
+
+
+def _digest(tensor: torch.Tensor) -> str:
+    return hashlib.sha256(tensor.contiguous().cpu().numpy().tobytes()).hexdigest()
 
 
 def _key_str(key) -> str:
@@ -241,4 +249,10 @@ def _validate(demos: TensorDictBase, *, source: str, meta: dict | None = None) -
             if str(demos.get(key).dtype) != dtype:
                 raise DemonstrationError(
                     f"{source}: {name!r} has dtype {demos.get(key).dtype}, metadata says {dtype}"
+                )
+        for name, digest in meta.get("sha256", {}).items():
+            key = tuple(name.split(".")) if "." in name else name
+            if _digest(demos.get(key)) != digest:
+                raise DemonstrationError(
+                    f"{source}: {name!r} does not match its checksum (file truncated or modified)"
                 )

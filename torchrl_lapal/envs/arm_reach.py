@@ -210,6 +210,11 @@ class ArmReachExpert(nn.Module):
             Defaults to ``0.05``.
         dt (float, optional): the env's ``dt``. Defaults to ``0.1``.
         max_joint_speed (float, optional): the env's ``max_joint_speed``. Defaults to ``1.0``.
+        noise_std (float, optional): std of Gaussian noise added to the desired
+            end-effector step, in units of the arm's reach. Noisy demonstrations vary
+            *within* the 2-D task subspace, so a CVAE must use its latent to
+            reconstruct them (a deterministic expert's action is a function of the
+            state alone). Defaults to ``0`` (deterministic).
 
     Examples:
         >>> from tensordict.nn import TensorDictModule
@@ -228,9 +233,11 @@ class ArmReachExpert(nn.Module):
         damping: float = 0.05,
         dt: float = 0.1,
         max_joint_speed: float = 1.0,
+        noise_std: float = 0.0,
     ) -> None:
         super().__init__()
         self.register_buffer("link_lengths", torch.as_tensor(link_lengths, dtype=torch.float32))
+        self.noise_std = noise_std * float(self.link_lengths.sum())
         self.gain = gain
         self.damping = damping
         self.step_scale = dt * max_joint_speed
@@ -243,7 +250,10 @@ class ArmReachExpert(nn.Module):
         _, jac = arm_kinematics(q, self.link_lengths)
         jjt = jac @ jac.transpose(-1, -2)
         eye = torch.eye(2, dtype=obs.dtype, device=obs.device)
-        dx = (self.gain * error).unsqueeze(-1)
+        dx = self.gain * error
+        if self.noise_std > 0:
+            dx = dx + self.noise_std * torch.randn_like(dx)
+        dx = dx.unsqueeze(-1)
         dq = (jac.transpose(-1, -2) @ torch.linalg.solve(jjt + self.damping**2 * eye, dx)).squeeze(-1)
         action = dq / self.step_scale
         # A uniform rescale keeps the action inside the Jacobian's row space.

@@ -196,7 +196,8 @@ class DiscriminatorReward(Transform):
     it recomputes ``reward = f(D(s, g(s, a)))`` from the discriminator's logits,
     so rewards are never stale; the env's reward is moved once to
     ``env_reward_key``. On an env it does the same at every step, from the root
-    observation and action. ``f`` is one of the forms of
+    observation and the action the base env receives (behind a
+    :class:`LatentActionTransform`, the decoded env action: pass ``action_encoder``). ``f`` is one of the forms of
     :func:`~torchrl_lapal.objectives.rewards.logits_to_reward`.
 
     Args:
@@ -237,7 +238,11 @@ class DiscriminatorReward(Transform):
         env_reward_key: NestedKey = ("next", "env_reward"),
         form: str = "gail",
     ) -> None:
-        super().__init__(in_keys=[observation_key, action_key], out_keys=[reward_key])
+        # Keys are kept as attributes: on an env the reward goes to the next step's
+        # tensordict, which ``in_keys``/``out_keys`` cannot express.
+        super().__init__(in_keys=[], out_keys=[])
+        self.observation_key = observation_key
+        self.action_key = action_key
         self.discriminator = discriminator
         self.action_encoder = action_encoder
         self.reward_key = unravel_key(reward_key)
@@ -252,8 +257,7 @@ class DiscriminatorReward(Transform):
         return logits_to_reward(self.discriminator(observation, action), self.form)
 
     def _relabel(self, source: TensorDictBase, dest: TensorDictBase, reward_key, env_reward_key):
-        obs_key, act_key = self.in_keys
-        reward = self.reward(source.get(obs_key), source.get(act_key))
+        reward = self.reward(source.get(self.observation_key), source.get(self.action_key))
         old = dest.get(reward_key, None)
         if old is not None:
             if env_reward_key not in dest.keys(True):
@@ -271,10 +275,9 @@ class DiscriminatorReward(Transform):
         )
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        key = _strip_next(self.env_reward_key)
-        spec = self.parent.full_observation_spec[key] if self.parent is not None else None
-        if spec is not None:
-            tensordict_reset.set(key, spec.zero())
+        if self.parent is not None:
+            spec = self.parent.full_reward_spec[_strip_next(self.reward_key)]
+            tensordict_reset.set(_strip_next(self.env_reward_key), spec.zero())
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
@@ -289,5 +292,5 @@ class DiscriminatorReward(Transform):
     def __repr__(self) -> str:
         return (
             f"{type(self).__name__}(form={self.form!r}, latent={self.action_encoder is not None}, "
-            f"action_key={self.in_keys[1]!r}, reward_key={self.reward_key!r})"
+            f"action_key={self.action_key!r}, reward_key={self.reward_key!r})"
         )

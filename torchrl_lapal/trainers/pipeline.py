@@ -68,12 +68,17 @@ def make_base_env(
     return env
 
 
-def make_expert_policy(env_name: str, base_env: EnvBase, expert_path: str | None = None) -> TensorDictModule:
-    """The expert: analytic IK for ``ArmReach``, else a policy file saved by ``save_policy``."""
+def make_expert_policy(
+    env_name: str, base_env: EnvBase, expert_path: str | None = None, *, noise_std: float = 0.0
+) -> TensorDictModule:
+    """The expert: analytic IK for ``ArmReach`` (task-space noise ``noise_std``), else a policy file."""
     if is_arm_reach(env_name):
         assert isinstance(base_env, ArmReachEnv)
         net = ArmReachExpert(
-            base_env.link_lengths, dt=base_env.dt, max_joint_speed=base_env.max_joint_speed
+            base_env.link_lengths,
+            dt=base_env.dt,
+            max_joint_speed=base_env.max_joint_speed,
+            noise_std=noise_std,
         )
         return TensorDictModule(net, in_keys=["observation"], out_keys=["action"])
     if not expert_path:

@@ -1,0 +1,93 @@
+"""Behaviour of the learned pieces: the CVAE reconstructs expert actions, the discriminator separates."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+
+from torchrl_lapal import ActionCVAE, CVAELoss, Discriminator, DiscriminatorLoss
+from torchrl_lapal.trainers import train_cvae
+
+
+def test_cvae_reconstructs_arm_reach_expert_actions(arm_demos):
+    cvae = ActionCVAE(26, 10, latent_dim=2, num_cells=(128, 128))
+    action_var = float(arm_demos["action"].var(0).mean())
+    metrics = train_cvae(cvae, arm_demos, iterations=1500, beta=1e-3, progress=False)
+    # The expert's actions live on a 2-D subspace: a 2-D latent reconstructs them.
+    assert metrics["reconstruction_mse"] < 0.01
+    assert metrics["reconstruction_mse"] < 0.05 * action_var
+    z = cvae.encode(arm_demos["observation"], arm_demos["action"])
+    assert z.abs().max() < cvae.latent_bound  # inside the latent policy's support
+
+
+def test_cvae_latent_dimension_one_is_not_enough(arm_demos):
+    """A 1-D latent cannot hold a 2-D expert subspace: the bound above is not trivially met."""
+    cvae = ActionCVAE(26, 10, latent_dim=1, num_cells=(128, 128))
+    two = ActionCVAE(26, 10, latent_dim=2, num_cells=(128, 128))
+    one = train_cvae(cvae, arm_demos, iterations=1500, progress=False)["reconstruction_mse"]
+    two = train_cvae(two, arm_demos, iterations=1500, progress=False)["reconstruction_mse"]
+    assert one > 2 * two
+
+
+def test_cvae_loss_keys_and_beta():
+    cvae = ActionCVAE(4, 3, latent_dim=2, num_cells=(16,))
+    data = TensorDict(obs=torch.randn(32, 4), act=torch.rand(32, 3) * 2 - 1, batch_size=[32])
+    loss = CVAELoss(cvae, beta=0.5)
+    loss.set_keys(observation="obs", action="act")
+    out = loss(data)
+    torch.testing.assert_close(out["loss_kl"], 0.5 * out["kl"])
+    assert out["loss_reconstruction"].requires_grad
+
+
+def test_decoder_respects_action_bounds():
+    cvae = ActionCVAE(4, 2, latent_dim=2, num_cells=(16,), action_low=torch.tensor([-2.0, 0.0]),
+                      action_high=torch.tensor([2.0, 0.5]))
+    for p in cvae.decoder.parameters():
+        p.data.mul_(50)  # saturate the output
+    a = cvae.decode(torch.randn(1000, 4), torch.randn(1000, 2))
+    assert (a[:, 0] >= -2).all() and (a[:, 0] <= 2).all()
+    assert (a[:, 1] >= 0).all() and (a[:, 1] <= 0.5).all()
+
+
+def test_discriminator_separates_expert_from_random_actions(arm_demos):
+    disc = Discriminator(26, 10)
+    loss = DiscriminatorLoss(disc)
+    optim = torch.optim.Adam(disc.parameters(), lr=1e-3)
+    n = arm_demos.shape[0]
+    obs = arm_demos["observation"]
+    train, test = slice(0, n // 2), slice(n // 2, n)
+
+    def batch(sl, size=256):
+        idx = torch.randint(sl.start, sl.stop, (size,))
+        return TensorDict(
+            expert_observation=obs[idx], expert_action=arm_demos["action"][idx],
+            agent_observation=obs[idx], agent_action=torch.rand(size, 10) * 2 - 1, batch_size=[size],
+        )
+
+    for _ in range(300):
+        out = loss(batch(train))
+        optim.zero_grad()
+        out["loss_discriminator"].backward()
+        optim.step()
+    with torch.no_grad():
+        out = loss(batch(test, 1024))
+    assert out["accuracy_expert"] > 0.9 and out["accuracy_agent"] > 0.9
+
+
+def test_gradient_penalty_is_reported_and_differentiable():
+    disc = Discriminator(4, 2, num_cells=(16,))
+    loss = DiscriminatorLoss(disc, gradient_penalty=10.0)
+    data = TensorDict(expert_observation=torch.randn(8, 4), expert_action=torch.randn(8, 2),
+                      agent_observation=torch.randn(8, 4), agent_action=torch.randn(8, 2), batch_size=[8])
+    out = loss(data)
+    assert out["loss_gradient_penalty"] > 0
+    out["loss_gradient_penalty"].backward()
+    assert all(p.grad is not None for p in disc.parameters())
+
+
+def test_spectral_norm_bounds_layer_norms():
+    disc = Discriminator(4, 2, num_cells=(32, 32), spectral_norm=True)
+    disc(torch.randn(64, 4), torch.randn(64, 2))  # power iteration runs in train mode
+    for layer in disc.net:
+        if isinstance(layer, torch.nn.Linear):
+            assert torch.linalg.matrix_norm(layer.weight, ord=2) < 1.1

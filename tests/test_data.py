@@ -1,0 +1,138 @@
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+import torch
+
+from torchrl_lapal.data import (
+    DemonstrationError,
+    episode_returns,
+    load_demonstrations,
+    save_demonstrations,
+)
+
+
+@pytest.fixture
+def saved(tmp_path, arm_demos):
+    path = tmp_path / "demos"
+    save_demonstrations(arm_demos, path, metadata={"env": "ArmReach-10"})
+    return path
+
+
+def test_round_trip(saved, arm_demos):
+    loaded = load_demonstrations(saved, observation_dim=26, action_dim=10)
+    assert set(loaded.keys(True, True)) == set(arm_demos.keys(True, True))
+    for key in arm_demos.keys(True, True):
+        assert torch.equal(loaded[key], arm_demos[key])
+    meta = json.loads((saved / "demonstrations.json").read_text())
+    assert meta["num_episodes"] == 64 and meta["env"] == "ArmReach-10"
+    torch.testing.assert_close(episode_returns(loaded), episode_returns(arm_demos))
+
+
+def test_collected_demos_have_64_full_episodes(arm_demos):
+    assert arm_demos.shape[0] == 64 * 50
+    assert torch.equal(torch.bincount(arm_demos["episode"]), torch.full((64,), 50))
+    assert arm_demos["next", "done"].sum() == 64
+
+
+def _rewrite(path, demos):
+    shutil.rmtree(path / "data")
+    demos.memmap(path / "data")
+
+
+def test_missing_folder(tmp_path):
+    with pytest.raises(DemonstrationError, match="no demonstrations at"):
+        load_demonstrations(tmp_path / "nothing")
+
+
+def test_bad_json(saved):
+    (saved / "demonstrations.json").write_text("{not json")
+    with pytest.raises(DemonstrationError, match="not valid JSON"):
+        load_demonstrations(saved)
+
+
+def test_unknown_version(saved):
+    meta = json.loads((saved / "demonstrations.json").read_text())
+    meta["format_version"] = 99
+    (saved / "demonstrations.json").write_text(json.dumps(meta))
+    with pytest.raises(DemonstrationError, match="unsupported format_version 99"):
+        load_demonstrations(saved)
+
+
+def test_missing_tensor_data(saved):
+    shutil.rmtree(saved / "data")
+    with pytest.raises(DemonstrationError, match="tensor data could not be read"):
+        load_demonstrations(saved)
+
+
+def test_truncated_tensor_file(saved):
+    target = next((saved / "data").rglob("action.memmap"))
+    target.write_bytes(target.read_bytes()[:100])
+    with pytest.raises(DemonstrationError, match="'action'"):
+        load_demonstrations(saved)
+
+
+def test_missing_key(saved, arm_demos):
+    _rewrite(saved, arm_demos.exclude(("next", "reward")))
+    with pytest.raises(DemonstrationError, match="missing key 'next.reward'"):
+        load_demonstrations(saved)
+
+
+def test_non_finite_values(saved, arm_demos):
+    bad = arm_demos.clone()
+    bad["action"][10, 3] = float("nan")
+    bad["observation"][5, 0] = float("inf")
+    _rewrite(saved, bad)
+    with pytest.raises(DemonstrationError, match="non-finite"):
+        load_demonstrations(saved)
+
+
+def test_wrong_dtype(saved, arm_demos):
+    bad = arm_demos.clone()
+    bad["action"] = bad["action"].double()
+    _rewrite(saved, bad)
+    with pytest.raises(DemonstrationError, match="'action' has dtype torch.float64, metadata says torch.float32"):
+        load_demonstrations(saved)
+
+
+def test_modified_values_fail_the_checksum(saved):
+    target = next((saved / "data").rglob("action.memmap"))
+    raw = bytearray(target.read_bytes())
+    raw[40:44] = bytes(4)
+    target.write_bytes(bytes(raw))
+    with pytest.raises(DemonstrationError, match="'action' does not match its checksum"):
+        load_demonstrations(saved)
+
+
+def test_shape_mismatch(saved, arm_demos):
+    bad = arm_demos.clone()
+    bad["next", "observation"] = bad["next", "observation"][:, :-1]
+    _rewrite(saved, bad)
+    with pytest.raises(DemonstrationError, match="differ in shape"):
+        load_demonstrations(saved)
+
+
+def test_transition_count_mismatch(saved, arm_demos):
+    _rewrite(saved, arm_demos[:-7])
+    with pytest.raises(DemonstrationError, match="metadata says 3200 transitions, data holds 3193"):
+        load_demonstrations(saved)
+
+
+def test_expected_dimensions(saved):
+    with pytest.raises(DemonstrationError, match="'action' has dimension 10, expected 6"):
+        load_demonstrations(saved, action_dim=6)
+
+
+def test_save_refuses_corrupt_data(tmp_path, arm_demos):
+    bad = arm_demos.clone()
+    bad["next", "reward"][0] = float("nan")
+    with pytest.raises(DemonstrationError, match="non-finite"):
+        save_demonstrations(bad, tmp_path / "x")
+
+
+def test_no_pickle_in_the_files(saved):
+    for f in saved.rglob("*"):
+        if f.is_file():
+            assert not f.read_bytes().startswith(b"\\x80"), f"{f} looks like a pickle"
