@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import Compose, TransformedEnv
@@ -53,21 +52,27 @@ from torchrl_lapal.utils import apply_overrides, config_help
 from torchrl_lapal.viz import plot_learning_curve
 
 
-def opt(default, help: str):  # noqa: A002 - mirrors argparse's name
+def opt(default, help: str):
     return field(default=default, metadata={"help": help})
 
 
 @dataclass
 class Config:
     algo: str = opt("lapal", "lapal (task-agnostic, frozen CVAE) or gail (no latent space)")
+    env_reward: bool = opt(
+        False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
+    )
     env: str = opt("ArmReach", "ArmReach, ArmReach-<N> or a gymnasium id such as HalfCheetah-v5")
     num_joints: int = opt(10, "ArmReach joints when env=ArmReach")
+    env_kwargs: str = opt("{}", "JSON dict of extra env constructor arguments")
     expert_path: str | None = opt(None, "expert policy file (save_policy) for non-ArmReach envs")
     seed: int = opt(0, "seed of torch, envs and demos")
     device: str = opt("cpu", "torch device of networks, buffers and envs")
     threads: int = opt(2, "torch CPU threads")
     num_demos: int = opt(64, "expert episodes")
-    demo_noise: float = opt(0.03, "ArmReach demonstrator's task-space noise (fraction of reach per step)")
+    demo_noise: float = opt(
+        0.03, "ArmReach demonstrator's task-space noise (fraction of reach per step)"
+    )
     max_episode_steps: int = opt(1000, "rollout cap for demos and evaluation")
     total_frames: int = opt(40_000, "env frames of adversarial training")
     num_envs: int = opt(8, "envs stepped together by the collector")
@@ -111,35 +116,64 @@ def main(cfg: Config) -> dict:
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
     logger = make_logger(cfg, run, name)
-    env_kw = {"num_joints": cfg.num_joints, "device": cfg.device}
+    env_kw = {
+        "num_joints": cfg.num_joints,
+        "device": cfg.device,
+        "env_kwargs": json.loads(cfg.env_kwargs),
+    }
 
     # ---- expert and demonstrations --------------------------------------------------
-    demo_env = make_base_env(cfg.env, num_envs=cfg.num_demos if is_arm_reach(cfg.env) else 1,
-                             seed=cfg.seed + 1000, **env_kw)
+    demo_env = make_base_env(
+        cfg.env,
+        num_envs=cfg.num_demos if is_arm_reach(cfg.env) else 1,
+        seed=cfg.seed + 1000,
+        **env_kw,
+    )
     expert = make_expert_policy(cfg.env, demo_env, cfg.expert_path, noise_std=cfg.demo_noise)
     demos = collect_demonstrations(demo_env, expert, cfg.num_demos, max_steps=cfg.max_episode_steps)
     demo_return = float(episode_returns(demos).mean())
     obs_dim = demos["observation"].shape[-1]
     action_spec = demo_env.action_spec
-    low, high = action_spec.space.low.reshape(-1, action_spec.shape[-1])[0], action_spec.space.high.reshape(-1, action_spec.shape[-1])[0]
+    low, high = (
+        action_spec.space.low.reshape(-1, action_spec.shape[-1])[0],
+        action_spec.space.high.reshape(-1, action_spec.shape[-1])[0],
+    )
 
     # ---- reference returns on the evaluation env -------------------------------------
-    eval_base = make_base_env(cfg.env, num_envs=cfg.eval_episodes if is_arm_reach(cfg.env) else 1,
-                              seed=cfg.seed + 2000, **env_kw)
+    eval_base = make_base_env(
+        cfg.env,
+        num_envs=cfg.eval_episodes if is_arm_reach(cfg.env) else 1,
+        seed=cfg.seed + 2000,
+        **env_kw,
+    )
     eval_kw = {"num_episodes": cfg.eval_episodes, "max_steps": cfg.max_episode_steps}
     expert_return, _ = evaluate_policy(eval_base, expert, **eval_kw)
     random_return, _ = evaluate_policy(eval_base, random_policy(eval_base), **eval_kw)
-    print(f"[{name}] expert return {expert_return:.2f} (demos {demo_return:.2f}), random {random_return:.2f}")
+    print(
+        f"[{name}] expert return {expert_return:.2f} (demos {demo_return:.2f}), random {random_return:.2f}"
+    )
 
     # ---- latent action space (LAPAL) ---------------------------------------------------
     cvae = None
     collect_env = make_base_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, **env_kw)
     eval_env = eval_base
     if cfg.algo == "lapal":
-        cvae = ActionCVAE(obs_dim, action_spec.shape[-1], latent_dim=cfg.latent_dim,
-                          action_low=low, action_high=high).to(cfg.device)
-        cvae_metrics = train_cvae(cvae, demos, iterations=cfg.cvae_iterations, batch_size=cfg.batch_size,
-                                  lr=cfg.cvae_lr, beta=cfg.cvae_beta, progress=cfg.progress)
+        cvae = ActionCVAE(
+            obs_dim,
+            action_spec.shape[-1],
+            latent_dim=cfg.latent_dim,
+            action_low=low,
+            action_high=high,
+        ).to(cfg.device)
+        cvae_metrics = train_cvae(
+            cvae,
+            demos,
+            iterations=cfg.cvae_iterations,
+            batch_size=cfg.batch_size,
+            lr=cfg.cvae_lr,
+            beta=cfg.cvae_beta,
+            progress=cfg.progress,
+        )
         cvae.requires_grad_(False)  # task-agnostic: the CVAE is frozen from here on
         log(logger, {f"cvae/{k}": v for k, v in cvae_metrics.items()}, 0)
         print(f"[{name}] CVAE reconstruction MSE {cvae_metrics['reconstruction_mse']:.5f}")
@@ -149,19 +183,23 @@ def main(cfg: Config) -> dict:
     policy_dim = policy_spec.shape[-1]
 
     # ---- SAC in the (latent) action space ------------------------------------------------
-    actor = make_sac_actor(obs_dim, policy_spec[(0,) * (policy_spec.ndim - 1)], num_cells=cfg.actor_cells).to(cfg.device)
+    actor = make_sac_actor(
+        obs_dim, policy_spec[(0,) * (policy_spec.ndim - 1)], num_cells=cfg.actor_cells
+    ).to(cfg.device)
     critic = make_sac_critic(obs_dim, policy_dim, num_cells=cfg.critic_cells).to(cfg.device)
     with torch.no_grad():
         actor(collect_env.fake_tensordict().reshape(-1)[:1])
-    sac = SACLoss(actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init,
-                  target_entropy="auto")
+    sac = SACLoss(
+        actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, target_entropy="auto"
+    )
     sac.make_value_estimator(gamma=cfg.gamma)
     target_updater = SoftUpdate(sac, tau=cfg.tau)
     sac_optim = torch.optim.Adam(sac.parameters(), lr=cfg.lr)
 
     # ---- discriminator, reward relabelling, buffers ----------------------------------------
-    disc = Discriminator(obs_dim, cfg.latent_dim if cvae is not None else policy_dim,
-                         spectral_norm=cfg.spectral_norm).to(cfg.device)
+    disc = Discriminator(
+        obs_dim, cfg.latent_dim if cvae is not None else policy_dim, spectral_norm=cfg.spectral_norm
+    ).to(cfg.device)
     disc_loss = DiscriminatorLoss(disc, action_encoder=cvae, gradient_penalty=cfg.gradient_penalty)
     env_action_key = ("next", "env_action") if cvae is not None else "action"
     if cvae is not None:
@@ -171,24 +209,37 @@ def main(cfg: Config) -> dict:
         )
     else:
         reward_transform = DiscriminatorReward(disc, action_key="action", form=cfg.reward_form)
-    expert_buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(demos.shape[0], device=cfg.device),
-                                           batch_size=cfg.batch_size)
+    expert_buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(demos.shape[0], device=cfg.device), batch_size=cfg.batch_size
+    )
     expert_buffer.extend(demos.select("observation", "action"))
     updater = AdversarialRewardUpdater(
-        disc_loss, torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr), expert_buffer, reward_transform,
-        update_every_frames=cfg.disc_every_frames, agent_action_key=env_action_key,
+        disc_loss,
+        torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr),
+        expert_buffer,
+        reward_transform,
+        update_every_frames=cfg.disc_every_frames,
+        agent_action_key=env_action_key,
     )
-    replay = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device),
-                                    batch_size=cfg.batch_size)
-    collector = Collector(collect_env, actor, frames_per_batch=cfg.frames_per_batch,
-                          total_frames=cfg.total_frames, init_random_frames=cfg.init_random_frames,
-                          device=cfg.device)
+    replay = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
+    )
+    collector = Collector(
+        collect_env,
+        actor,
+        frames_per_batch=cfg.frames_per_batch,
+        total_frames=cfg.total_frames,
+        init_random_frames=cfg.init_random_frames,
+        device=cfg.device,
+    )
 
     # ---- training loop ------------------------------------------------------------------------
     curve = [(0, *evaluate_policy(eval_env, actor, **eval_kw))]
     write_eval(run, curve, expert_return, random_return)
     frames, updates, update_credit, next_eval = 0, 0, 0.0, cfg.eval_every_frames
-    bar = tqdm(total=cfg.total_frames, desc=f"{cfg.algo} SAC", disable=not cfg.progress, mininterval=1.0)
+    bar = tqdm(
+        total=cfg.total_frames, desc=f"{cfg.algo} SAC", disable=not cfg.progress, mininterval=1.0
+    )
     t_train = time.time()
     for data in collector:
         replay.extend(data.reshape(-1))
@@ -197,7 +248,9 @@ def main(cfg: Config) -> dict:
         if frames >= cfg.init_random_frames:
             update_credit += cfg.utd * data.numel()
         while update_credit >= 1:
-            batch = updater(replay.sample(), frames)     # discriminator schedule + fresh rewards
+            batch = replay.sample()
+            if not cfg.env_reward:
+                batch = updater(batch, frames)  # discriminator schedule + fresh rewards
             losses = sac(batch)
             total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
             sac_optim.zero_grad(set_to_none=True)
@@ -212,28 +265,52 @@ def main(cfg: Config) -> dict:
             mean, std = evaluate_policy(eval_env, actor, **eval_kw)
             curve.append((frames, mean, std))
             write_eval(run, curve, expert_return, random_return)
-            metrics = {"eval/return": mean, "eval/normalized_return": normalize(mean, expert_return, random_return),
-                       "train/updates": updates, "train/updates_per_s": updates / (time.time() - t_train)}
+            metrics = {
+                "eval/return": mean,
+                "eval/normalized_return": normalize(mean, expert_return, random_return),
+                "train/updates": updates,
+                "train/updates_per_s": updates / (time.time() - t_train),
+            }
             if updates:
                 metrics.update({f"sac/{k}": float(v.detach()) for k, v in losses.items()})
             if updater.last_metrics is not None:
-                metrics.update({f"discriminator/{k}": float(v) for k, v in updater.last_metrics.items()})
+                metrics.update(
+                    {f"discriminator/{k}": float(v) for k, v in updater.last_metrics.items()}
+                )
             log(logger, metrics, frames)
             bar.set_postfix(ret=f"{mean:.1f}", norm=f"{metrics['eval/normalized_return']:.2f}")
-            save_checkpoint(run / "checkpoint.pt", frames, actor=actor, sac=sac, disc=disc, cvae=cvae,
-                            sac_optim=sac_optim, disc_updater=updater)
+            save_checkpoint(
+                run / "checkpoint.pt",
+                frames,
+                actor=actor,
+                sac=sac,
+                disc=disc,
+                cvae=cvae,
+                sac_optim=sac_optim,
+                disc_updater=updater,
+            )
     bar.close()
     collector.shutdown()
 
     # ---- summary --------------------------------------------------------------------------------
     final_return = curve[-1][1]
     summary = {
-        "algo": cfg.algo, "env": cfg.env, "seed": cfg.seed, "env_frames": frames, "sac_updates": updates,
-        "wall_s": round(time.time() - t_start, 1), "train_wall_s": round(time.time() - t_train, 1),
-        "expert_return": expert_return, "random_return": random_return, "final_return": final_return,
+        "algo": cfg.algo,
+        "env": cfg.env,
+        "seed": cfg.seed,
+        "env_frames": frames,
+        "sac_updates": updates,
+        "wall_s": round(time.time() - t_start, 1),
+        "train_wall_s": round(time.time() - t_train, 1),
+        "expert_return": expert_return,
+        "random_return": random_return,
+        "final_return": final_return,
         "normalized_return": normalize(final_return, expert_return, random_return),
-        "best_normalized_return": max(normalize(r, expert_return, random_return) for _, r, _ in curve),
-        "discriminator_updates": updater.num_updates, "machine": f"{torch.get_num_threads()} CPU threads, {cfg.device}",
+        "best_normalized_return": max(
+            normalize(r, expert_return, random_return) for _, r, _ in curve
+        ),
+        "discriminator_updates": updater.num_updates,
+        "machine": f"{torch.get_num_threads()} CPU threads, {cfg.device}",
     }
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     plot_learning_curve(run / "eval.csv", run / "learning_curve.png", title=name)
@@ -247,8 +324,11 @@ def normalize(ret: float, expert: float, random: float) -> float:
 
 def write_eval(run: Path, curve, expert_return: float, random_return: float) -> None:
     lines = ["env_frames,return_mean,return_std,normalized_return,expert_return,random_return"]
-    lines += [f"{f},{m:.4f},{s:.4f},{normalize(m, expert_return, random_return):.4f},"
-              f"{expert_return:.4f},{random_return:.4f}" for f, m, s in curve]
+    lines += [
+        f"{f},{m:.4f},{s:.4f},{normalize(m, expert_return, random_return):.4f},"
+        f"{expert_return:.4f},{random_return:.4f}"
+        for f, m, s in curve
+    ]
     (run / "eval.csv").write_text("\n".join(lines) + "\n")
 
 
@@ -258,8 +338,13 @@ def make_logger(cfg: Config, run: Path, name: str):
     if cfg.logger == "wandb":
         from torchrl.record.loggers import WandbLogger
 
-        return WandbLogger(exp_name=name, save_dir=str(run), project="torchrl_lapal",
-                           offline=cfg.wandb_mode == "offline", config=dataclasses.asdict(cfg))
+        return WandbLogger(
+            exp_name=name,
+            save_dir=str(run),
+            project="torchrl_lapal",
+            offline=cfg.wandb_mode == "offline",
+            config=dataclasses.asdict(cfg),
+        )
     if cfg.logger == "none":
         return None
     raise ValueError(f"logger must be csv, wandb or none, got {cfg.logger!r}")

@@ -19,7 +19,7 @@ def test_specs_and_expert_beats_random(n):
     random_ret, _ = evaluate_policy(env, random_policy(env), num_episodes=16, max_steps=50)
     assert expert_ret > random_ret + 15
     data = env.rollout(50, expert)
-    assert (data["next", "reward"][:, -1].mean() > -0.03)  # ends within 3% of the reach
+    assert data["next", "reward"][:, -1].mean() > -0.03  # ends within 3% of the reach
 
 
 def test_jacobian_matches_finite_differences():
@@ -39,7 +39,9 @@ def test_expert_actions_lie_in_a_two_dimensional_state_dependent_subspace():
     q = torch.atan2(obs[:, n : 2 * n], obs[:, :n])
     _, jac = arm_kinematics(q, env.link_lengths)
     # Project onto the row space of J: the residual is zero for every state.
-    proj = jac.transpose(-1, -2) @ torch.linalg.solve(jac @ jac.transpose(-1, -2), jac @ action.unsqueeze(-1))
+    proj = jac.transpose(-1, -2) @ torch.linalg.solve(
+        jac @ jac.transpose(-1, -2), jac @ action.unsqueeze(-1)
+    )
     torch.testing.assert_close(proj.squeeze(-1), action, atol=1e-4, rtol=1e-4)
     assert action.abs().max() <= 1.0
 
@@ -62,7 +64,9 @@ def test_truncates_at_horizon():
     assert data["next", "truncated"][:, -1].all() and not data["next", "terminated"].any()
 
 
-@pytest.mark.parametrize("kwargs", [{"num_joints": 0}, {"num_joints": 3, "link_lengths": [1.0, 2.0]}])
+@pytest.mark.parametrize(
+    "kwargs", [{"num_joints": 0}, {"num_joints": 3, "link_lengths": [1.0, 2.0]}]
+)
 def test_bad_arguments(kwargs):
     with pytest.raises(ValueError):
         ArmReachEnv(**kwargs)

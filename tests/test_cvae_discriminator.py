@@ -40,8 +40,14 @@ def test_cvae_loss_keys_and_beta():
 
 
 def test_decoder_respects_action_bounds():
-    cvae = ActionCVAE(4, 2, latent_dim=2, num_cells=(16,), action_low=torch.tensor([-2.0, 0.0]),
-                      action_high=torch.tensor([2.0, 0.5]))
+    cvae = ActionCVAE(
+        4,
+        2,
+        latent_dim=2,
+        num_cells=(16,),
+        action_low=torch.tensor([-2.0, 0.0]),
+        action_high=torch.tensor([2.0, 0.5]),
+    )
     for p in cvae.decoder.parameters():
         p.data.mul_(50)  # saturate the output
     a = cvae.decode(torch.randn(1000, 4), torch.randn(1000, 2))
@@ -60,8 +66,11 @@ def test_discriminator_separates_expert_from_random_actions(arm_demos):
     def batch(sl, size=256):
         idx = torch.randint(sl.start, sl.stop, (size,))
         return TensorDict(
-            expert_observation=obs[idx], expert_action=arm_demos["action"][idx],
-            agent_observation=obs[idx], agent_action=torch.rand(size, 10) * 2 - 1, batch_size=[size],
+            expert_observation=obs[idx],
+            expert_action=arm_demos["action"][idx],
+            agent_observation=obs[idx],
+            agent_action=torch.rand(size, 10) * 2 - 1,
+            batch_size=[size],
         )
 
     for _ in range(300):
@@ -77,8 +86,13 @@ def test_discriminator_separates_expert_from_random_actions(arm_demos):
 def test_gradient_penalty_is_reported_and_differentiable():
     disc = Discriminator(4, 2, num_cells=(16,))
     loss = DiscriminatorLoss(disc, gradient_penalty=10.0)
-    data = TensorDict(expert_observation=torch.randn(8, 4), expert_action=torch.randn(8, 2),
-                      agent_observation=torch.randn(8, 4), agent_action=torch.randn(8, 2), batch_size=[8])
+    data = TensorDict(
+        expert_observation=torch.randn(8, 4),
+        expert_action=torch.randn(8, 2),
+        agent_observation=torch.randn(8, 4),
+        agent_action=torch.randn(8, 2),
+        batch_size=[8],
+    )
     out = loss(data)
     assert out["loss_gradient_penalty"] > 0
     out["loss_gradient_penalty"].backward()

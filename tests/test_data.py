@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import pytest
@@ -76,7 +77,7 @@ def test_truncated_tensor_file(saved):
 
 def test_missing_key(saved, arm_demos):
     _rewrite(saved, arm_demos.exclude(("next", "reward")))
-    with pytest.raises(DemonstrationError, match="missing key 'next.reward'"):
+    with pytest.raises(DemonstrationError, match=re.escape("missing key 'next.reward'")):
         load_demonstrations(saved)
 
 
@@ -93,7 +94,10 @@ def test_wrong_dtype(saved, arm_demos):
     bad = arm_demos.clone()
     bad["action"] = bad["action"].double()
     _rewrite(saved, bad)
-    with pytest.raises(DemonstrationError, match="'action' has dtype torch.float64, metadata says torch.float32"):
+    with pytest.raises(
+        DemonstrationError,
+        match=re.escape("'action' has dtype torch.float64, metadata says torch.float32"),
+    ):
         load_demonstrations(saved)
 
 

@@ -8,20 +8,32 @@ from tensordict import TensorDict
 from torchrl.envs import TransformedEnv
 from torchrl.objectives import SACLoss
 
-from torchrl_lapal import ActionCVAE, ArmReachEnv, Discriminator, DiscriminatorLoss, LatentActionTransform
+from torchrl_lapal import (
+    ActionCVAE,
+    ArmReachEnv,
+    Discriminator,
+    DiscriminatorLoss,
+    LatentActionTransform,
+)
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 
 OBS, ACT, LAT = 6, 5, 2
 
 
 def _grads(module):
-    return {n: p.grad is not None and bool(p.grad.abs().sum() > 0) for n, p in module.named_parameters()}
+    return {
+        n: p.grad is not None and bool(p.grad.abs().sum() > 0) for n, p in module.named_parameters()
+    }
 
 
 def _data(n=16):
-    return TensorDict(expert_observation=torch.randn(n, OBS), expert_action=torch.rand(n, ACT) * 2 - 1,
-                      agent_observation=torch.randn(n, OBS), agent_action=torch.rand(n, ACT) * 2 - 1,
-                      batch_size=[n])
+    return TensorDict(
+        expert_observation=torch.randn(n, OBS),
+        expert_action=torch.rand(n, ACT) * 2 - 1,
+        agent_observation=torch.randn(n, OBS),
+        agent_action=torch.rand(n, ACT) * 2 - 1,
+        batch_size=[n],
+    )
 
 
 @pytest.mark.parametrize("train_encoder", [False, True])

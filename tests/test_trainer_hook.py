@@ -26,23 +26,45 @@ N, OBS, LAT = 4, 14, 2
 
 def _expert_buffer(size=200):
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=32)
-    rb.extend(TensorDict(observation=torch.randn(size, OBS), action=torch.rand(size, N) * 2 - 1,
-                         batch_size=[size]))
+    rb.extend(
+        TensorDict(
+            observation=torch.randn(size, OBS),
+            action=torch.rand(size, N) * 2 - 1,
+            batch_size=[size],
+        )
+    )
     return rb
 
 
 def test_schedule_counts_updates_per_frames():
     disc = Discriminator(OBS, N, num_cells=(8,))
-    updater = AdversarialRewardUpdater(DiscriminatorLoss(disc), torch.optim.Adam(disc.parameters()),
-                                       _expert_buffer(), DiscriminatorReward(disc), update_every_frames=256)
-    batch = TensorDict({"observation": torch.randn(32, OBS), "action": torch.rand(32, N),
-                        ("next", "reward"): torch.zeros(32, 1)}, batch_size=[32])
-    for frames, expected in [(100, 0), (256, 1), (300, 1), (1024, 4), (1100, 4)]:
+    updater = AdversarialRewardUpdater(
+        DiscriminatorLoss(disc),
+        torch.optim.Adam(disc.parameters()),
+        _expert_buffer(),
+        DiscriminatorReward(disc),
+        update_every_frames=256,
+        max_updates_per_call=2,
+    )
+    batch = TensorDict(
+        {
+            "observation": torch.randn(32, OBS),
+            "action": torch.rand(32, N),
+            ("next", "reward"): torch.zeros(32, 1),
+        },
+        batch_size=[32],
+    )
+    # The backlog at 1024 frames (3 due) drains two per call.
+    for frames, expected in [(100, 0), (256, 1), (300, 1), (1024, 3), (1024, 4), (1100, 4)]:
         updater(batch.clone(), frames)
         assert updater.num_updates == expected
     state = updater.state_dict()
-    fresh = AdversarialRewardUpdater(DiscriminatorLoss(disc), torch.optim.Adam(disc.parameters()),
-                                     _expert_buffer(), DiscriminatorReward(disc))
+    fresh = AdversarialRewardUpdater(
+        DiscriminatorLoss(disc),
+        torch.optim.Adam(disc.parameters()),
+        _expert_buffer(),
+        DiscriminatorReward(disc),
+    )
     fresh.load_state_dict(state)
     assert fresh.num_updates == 4
 
@@ -57,11 +79,16 @@ def test_hook_runs_inside_torchrl_sac_trainer():
     loss.make_value_estimator(gamma=0.99)
     disc = Discriminator(OBS, LAT, num_cells=(16,))
     before = [p.clone() for p in disc.parameters()]
-    reward_transform = Compose(LatentActionTransform(cvae, decode=False),
-                               DiscriminatorReward(disc, action_key="latent_action"))
+    reward_transform = Compose(
+        LatentActionTransform(cvae, decode=False),
+        DiscriminatorReward(disc, action_key="latent_action"),
+    )
     updater = AdversarialRewardUpdater(
-        DiscriminatorLoss(disc, action_encoder=cvae), torch.optim.Adam(disc.parameters(), 1e-3),
-        _expert_buffer(), reward_transform, update_every_frames=16,
+        DiscriminatorLoss(disc, action_encoder=cvae),
+        torch.optim.Adam(disc.parameters(), 1e-3),
+        _expert_buffer(),
+        reward_transform,
+        update_every_frames=16,
         agent_action_key=("next", "env_action"),
     )
     seen = []
@@ -69,10 +96,15 @@ def test_hook_runs_inside_torchrl_sac_trainer():
         warnings.simplefilter("ignore")
         trainer = SACTrainer(
             collector=Collector(env, actor, frames_per_batch=32, total_frames=128),
-            total_frames=128, frame_skip=1, optim_steps_per_batch=2, loss_module=loss,
+            total_frames=128,
+            frame_skip=1,
+            optim_steps_per_batch=2,
+            loss_module=loss,
             optimizer=torch.optim.Adam(loss.parameters(), 3e-4),
             replay_buffer=TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32),
-            target_net_updater=SoftUpdate(loss, tau=0.01), enable_logging=False, progress_bar=False,
+            target_net_updater=SoftUpdate(loss, tau=0.01),
+            enable_logging=False,
+            progress_bar=False,
             save_trainer_file=None,
         )
     DiscriminatorHook(updater).register(trainer)

@@ -52,9 +52,7 @@ def test_inside_compose_with_other_transforms(cvae):
 
 
 def test_serial_env(cvae):
-    env = TransformedEnv(
-        SerialEnv(2, lambda: ArmReachEnv(N, seed=1)), LatentActionTransform(cvae)
-    )
+    env = TransformedEnv(SerialEnv(2, lambda: ArmReachEnv(N, seed=1)), LatentActionTransform(cvae))
     check_env_specs(env)
     assert env.rollout(3)["next", "env_action"].shape == (2, 3, N)
     env.close()
@@ -81,7 +79,7 @@ def test_collector_keeps_env_action(cvae):
 def test_wrong_action_dimension_is_a_clear_error():
     cvae = ActionCVAE(OBS, N + 1, latent_dim=LAT, num_cells=(8,))
     with pytest.raises(ValueError, match="CVAE decodes"):
-        TransformedEnv(ArmReachEnv(N, seed=0), LatentActionTransform(cvae)).action_spec
+        _ = TransformedEnv(ArmReachEnv(N, seed=0), LatentActionTransform(cvae)).action_spec
 
 
 def test_replay_buffer_encodes_expert_and_agent_alike_inside_support(cvae):
@@ -90,10 +88,14 @@ def test_replay_buffer_encodes_expert_and_agent_alike_inside_support(cvae):
     obs, act = torch.randn(64, OBS), torch.rand(64, N) * 2 - 1
     agent = TensorDict({"observation": obs, ("next", "env_action"): act}, batch_size=[64])
     expert = TensorDict({"observation": obs, "action": act}, batch_size=[64])
-    rb_agent = TensorDictReplayBuffer(storage=LazyTensorStorage(64), batch_size=64,
-                                      transform=LatentActionTransform(cvae, decode=False))
+    rb_agent = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(64),
+        batch_size=64,
+        transform=LatentActionTransform(cvae, decode=False),
+    )
     rb_expert = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(64), batch_size=64,
+        storage=LazyTensorStorage(64),
+        batch_size=64,
         transform=LatentActionTransform(cvae, decode=False, encode_action_key="action"),
     )
     rb_agent.extend(agent)
@@ -106,13 +108,24 @@ def test_replay_buffer_encodes_expert_and_agent_alike_inside_support(cvae):
 
 def test_discriminator_reward_uses_current_discriminator_at_sample_time():
     disc = Discriminator(OBS, N, num_cells=(16,))
-    data = TensorDict({"observation": torch.randn(32, OBS), "action": torch.rand(32, N),
-                       ("next", "reward"): torch.full((32, 1), 7.0)}, batch_size=[32])
-    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(32), batch_size=32,
-                                transform=DiscriminatorReward(disc, form="airl"))
+    data = TensorDict(
+        {
+            "observation": torch.randn(32, OBS),
+            "action": torch.rand(32, N),
+            ("next", "reward"): torch.full((32, 1), 7.0),
+        },
+        batch_size=[32],
+    )
+    rb = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(32),
+        batch_size=32,
+        transform=DiscriminatorReward(disc, form="airl"),
+    )
     rb.extend(data)
     first = rb.sample()
-    torch.testing.assert_close(first["next", "reward"], disc(first["observation"], first["action"]).detach())
+    torch.testing.assert_close(
+        first["next", "reward"], disc(first["observation"], first["action"]).detach()
+    )
     assert first["next", "env_reward"].eq(7.0).all()
     with torch.no_grad():
         disc.net[-1].bias.add_(1.0)
@@ -121,15 +134,25 @@ def test_discriminator_reward_uses_current_discriminator_at_sample_time():
     torch.testing.assert_close(second["next", "reward"], after)
     with torch.no_grad():
         disc.net[-1].bias.sub_(1.0)
-    torch.testing.assert_close(second["next", "reward"], disc(second["observation"], second["action"]) + 1.0)
-    assert rb.storage.get(slice(None))["next", "reward"].eq(7.0).all()  # storage keeps the env reward
+    torch.testing.assert_close(
+        second["next", "reward"], disc(second["observation"], second["action"]) + 1.0
+    )
+    assert (
+        rb.storage.get(slice(None))["next", "reward"].eq(7.0).all()
+    )  # storage keeps the env reward
 
 
 def test_discriminator_reward_relabelling_twice_keeps_env_reward():
     disc = Discriminator(OBS, N, num_cells=(16,))
     t = DiscriminatorReward(disc)
-    td = TensorDict({"observation": torch.randn(4, OBS), "action": torch.rand(4, N),
-                     ("next", "reward"): torch.full((4, 1), 3.0)}, batch_size=[4])
+    td = TensorDict(
+        {
+            "observation": torch.randn(4, OBS),
+            "action": torch.rand(4, N),
+            ("next", "reward"): torch.full((4, 1), 3.0),
+        },
+        batch_size=[4],
+    )
     t(t(td))
     assert td["next", "env_reward"].eq(3.0).all()
 

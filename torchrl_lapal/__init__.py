@@ -1,6 +1,11 @@
 """torchrl_lapal: LAPAL (Latent Policies for Adversarial Imitation Learning) for TorchRL."""
 
-from torchrl_lapal.envs import ArmReachEnv, ArmReachExpert, DiscriminatorReward, LatentActionTransform
+from torchrl_lapal.envs import (
+    ArmReachEnv,
+    ArmReachExpert,
+    DiscriminatorReward,
+    LatentActionTransform,
+)
 from torchrl_lapal.modules import ActionCVAE, Discriminator
 from torchrl_lapal.objectives import REWARD_FORMS, CVAELoss, DiscriminatorLoss, logits_to_reward
 

@@ -18,7 +18,9 @@ def _convert(name: str, raw: str, kind: Any) -> Any:
     args = [a for a in typing.get_args(kind) if a is not type(None)]
     if raw.lower() in ("none", "null") and type(None) in typing.get_args(kind):
         return None
-    if origin is typing.Union or (origin is not None and str(origin) == "<class 'types.UnionType'>"):
+    if origin is typing.Union or (
+        origin is not None and str(origin) == "<class 'types.UnionType'>"
+    ):
         kind = args[0]
         origin = typing.get_origin(kind)
     try:

@@ -185,7 +185,9 @@ def load_demonstrations(
     try:
         demos = TensorDict.load_memmap(path / _DATA)
     except Exception as err:
-        raise DemonstrationError(f"{path}: tensor data could not be read ({type(err).__name__}: {err})") from err
+        raise DemonstrationError(
+            f"{path}: tensor data could not be read ({type(err).__name__}: {err})"
+        ) from err
     _validate(demos, source=str(path), meta=meta)
     for name, want in (("observation", observation_dim), ("action", action_dim)):
         got = demos[name].shape[-1]
@@ -229,10 +231,14 @@ def _validate(demos: TensorDictBase, *, source: str, meta: dict | None = None) -
                 raise DemonstrationError(f"{source}: {name!r} must be bool, got {value.dtype}")
         else:
             if not value.dtype.is_floating_point:
-                raise DemonstrationError(f"{source}: {name!r} must be floating point, got {value.dtype}")
+                raise DemonstrationError(
+                    f"{source}: {name!r} must be floating point, got {value.dtype}"
+                )
             if not bool(torch.isfinite(value).all()):
                 bad = int((~torch.isfinite(value)).sum())
-                raise DemonstrationError(f"{source}: {name!r} holds {bad} non-finite values (NaN or inf)")
+                raise DemonstrationError(
+                    f"{source}: {name!r} holds {bad} non-finite values (NaN or inf)"
+                )
     if meta is not None:
         if meta.get("num_transitions") != n:
             raise DemonstrationError(

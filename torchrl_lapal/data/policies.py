@@ -35,7 +35,7 @@ def save_policy(
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    spec = actor.spec["action"] if "action" in actor.spec.keys() else actor.spec
+    spec = actor.spec["action"] if "action" in actor.spec.keys() else actor.spec  # noqa: SIM118
     info = {
         "observation_dim": int(observation_dim),
         "action_low": spec.space.low.reshape(-1).tolist(),

@@ -31,7 +31,9 @@ from torchrl.envs import EnvBase
 __all__ = ["ArmReachEnv", "ArmReachExpert", "arm_kinematics"]
 
 
-def arm_kinematics(q: torch.Tensor, link_lengths: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def arm_kinematics(
+    q: torch.Tensor, link_lengths: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """End-effector position and Jacobian of a planar serial arm.
 
     Args:
@@ -77,6 +79,9 @@ class ArmReachEnv(EnvBase):
         dt (float, optional): integration step. Defaults to ``0.1``.
         max_joint_speed (float, optional): joint speed at ``|a| = 1`` in rad/s.
             Defaults to ``1.0``.
+        init_range (float, optional): initial joint angles are ``home + U(-init_range, init_range)``,
+            where ``home`` bends every joint by ``pi / N`` (a half-circle arc, away from
+            singularities). ``init_range=pi`` draws uniform random angles. Defaults to ``0.5``.
         device (torch.device, optional): device of the state. Defaults to CPU.
         seed (int, optional): seed of the env's own generator.
 
@@ -98,6 +103,7 @@ class ArmReachEnv(EnvBase):
         horizon: int = 50,
         dt: float = 0.1,
         max_joint_speed: float = 1.0,
+        init_range: float = 0.5,
         device: torch.device | str | None = None,
         seed: int | None = None,
     ) -> None:
@@ -116,6 +122,10 @@ class ArmReachEnv(EnvBase):
         self.horizon = horizon
         self.dt = dt
         self.max_joint_speed = max_joint_speed
+        self.init_range = init_range
+        home = torch.full((num_joints,), math.pi / num_joints, device=self.device)
+        home[0] = 0.0
+        self.home = home
         self.link_lengths = torch.as_tensor(link_lengths, dtype=torch.float32, device=self.device)
         self.reach = float(self.link_lengths.sum())
         bs = self.batch_size
@@ -151,14 +161,14 @@ class ArmReachEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         bs = self.batch_size
         mask = None
-        if tensordict is not None and "_reset" in tensordict.keys():
+        if tensordict is not None and "_reset" in tensordict.keys():  # noqa: SIM118 - TensorDict has no __contains__
             mask = tensordict.get("_reset").reshape(bs)
         if mask is None:
             mask = torch.ones(bs, dtype=torch.bool, device=self.device)
         n = int(mask.sum())
         if n:
             u = torch.rand(n, self.num_joints + 2, generator=self.rng, device=self.device)
-            self._q[mask] = (u[:, : self.num_joints] * 2 - 1) * math.pi
+            self._q[mask] = self.home + (u[:, : self.num_joints] * 2 - 1) * self.init_range
             radius = self.reach * (0.2 + 0.7 * u[:, -2])
             angle = (u[:, -1] * 2 - 1) * math.pi
             self._goal[mask] = torch.stack(
@@ -225,6 +235,8 @@ class ArmReachExpert(nn.Module):
         True
     """
 
+    link_lengths: torch.Tensor
+
     def __init__(
         self,
         link_lengths: torch.Tensor | list[float] | tuple[float, ...],
@@ -254,7 +266,9 @@ class ArmReachExpert(nn.Module):
         if self.noise_std > 0:
             dx = dx + self.noise_std * torch.randn_like(dx)
         dx = dx.unsqueeze(-1)
-        dq = (jac.transpose(-1, -2) @ torch.linalg.solve(jjt + self.damping**2 * eye, dx)).squeeze(-1)
+        dq = (jac.transpose(-1, -2) @ torch.linalg.solve(jjt + self.damping**2 * eye, dx)).squeeze(
+            -1
+        )
         action = dq / self.step_scale
         # A uniform rescale keeps the action inside the Jacobian's row space.
         scale = action.abs().amax(-1, keepdim=True).clamp_min(1.0)

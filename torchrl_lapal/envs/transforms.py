@@ -140,12 +140,16 @@ class LatentActionTransform(Transform):
             self._last_env_action = None
         return next_tensordict
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
         if self.decode:
             shape = (*tensordict_reset.batch_size, self.cvae.action_dim)
             tensordict_reset.set(
                 self.env_action_key,
-                torch.zeros(shape, dtype=self.cvae.action_loc.dtype, device=tensordict_reset.device),
+                torch.zeros(
+                    shape, dtype=self.cvae.action_loc.dtype, device=tensordict_reset.device
+                ),
             )
         return tensordict_reset
 
@@ -157,7 +161,11 @@ class LatentActionTransform(Transform):
             )
         b = self.cvae.latent_bound
         return Bounded(
-            -b, b, shape=(*leaf.shape[:-1], self.cvae.latent_dim), device=leaf.device, dtype=torch.float32
+            -b,
+            b,
+            shape=(*leaf.shape[:-1], self.cvae.latent_dim),
+            device=leaf.device,
+            dtype=torch.float32,
         )
 
     def transform_action_spec(self, action_spec: TensorSpec) -> TensorSpec:
@@ -271,10 +279,15 @@ class DiscriminatorReward(Transform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         return self._relabel(
-            tensordict, next_tensordict, _strip_next(self.reward_key), _strip_next(self.env_reward_key)
+            tensordict,
+            next_tensordict,
+            _strip_next(self.reward_key),
+            _strip_next(self.env_reward_key),
         )
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
         if self.parent is not None:
             spec = self.parent.full_reward_spec[_strip_next(self.reward_key)]
             tensordict_reset.set(_strip_next(self.env_reward_key), spec.zero())
@@ -282,7 +295,9 @@ class DiscriminatorReward(Transform):
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
         parent = self.parent
-        reward_spec = parent.full_reward_spec[_strip_next(self.reward_key)] if parent is not None else None
+        reward_spec = (
+            parent.full_reward_spec[_strip_next(self.reward_key)] if parent is not None else None
+        )
         shape = reward_spec.shape if reward_spec is not None else (*observation_spec.shape, 1)
         observation_spec[_strip_next(self.env_reward_key)] = Unbounded(
             shape=shape, device=observation_spec.device

@@ -60,6 +60,9 @@ class ActionCVAE(nn.Module):
         torch.Size([5, 2])
     """
 
+    action_loc: torch.Tensor
+    action_scale: torch.Tensor
+
     def __init__(
         self,
         observation_dim: int,
@@ -103,7 +106,9 @@ class ActionCVAE(nn.Module):
     def _cast(self, x: torch.Tensor) -> torch.Tensor:
         return x.to(self.action_loc.dtype)
 
-    def posterior(self, observation: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def posterior(
+        self, observation: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and standard deviation of the Gaussian over the pre-squash latent ``u``."""
         out = self.encoder(torch.cat([self._cast(observation), self._cast(action)], -1))
         mean, log_std = out.chunk(2, -1)
@@ -138,7 +143,9 @@ class ActionCVAE(nn.Module):
         out_keys: Sequence[NestedKey] = ("latent_action",),
     ) -> TensorDictModule:
         """The deterministic encoder as a :class:`~tensordict.nn.TensorDictModule`."""
-        return TensorDictModule(_Method(self, "encode"), in_keys=list(in_keys), out_keys=list(out_keys))
+        return TensorDictModule(
+            _Method(self, "encode"), in_keys=list(in_keys), out_keys=list(out_keys)
+        )
 
     def decoder_module(
         self,
@@ -147,7 +154,9 @@ class ActionCVAE(nn.Module):
         out_keys: Sequence[NestedKey] = ("action",),
     ) -> TensorDictModule:
         """The decoder as a :class:`~tensordict.nn.TensorDictModule`."""
-        return TensorDictModule(_Method(self, "decode"), in_keys=list(in_keys), out_keys=list(out_keys))
+        return TensorDictModule(
+            _Method(self, "decode"), in_keys=list(in_keys), out_keys=list(out_keys)
+        )
 
 
 class _Method(nn.Module):

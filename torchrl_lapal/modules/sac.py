@@ -62,7 +62,10 @@ def make_sac_actor(
         out_keys=[action_key],
         spec=action_spec,
         distribution_class=TanhNormal,
-        distribution_kwargs={"low": low[(0,) * (low.ndim - 1)], "high": high[(0,) * (high.ndim - 1)]},
+        distribution_kwargs={
+            "low": low[(0,) * (low.ndim - 1)],
+            "high": high[(0,) * (high.ndim - 1)],
+        },
         return_log_prob=False,
         default_interaction_type="random",
     )

@@ -20,11 +20,13 @@ class AdversarialRewardUpdater:
     """Updates the discriminator on a frame schedule and relabels agent batches.
 
     Call it on every sampled agent batch with the number of env frames collected
-    so far: it performs ``floor(frames / update_every_frames)`` discriminator
-    updates in total (catching up if several are due), each on the agent batch
-    and a fresh expert batch, then writes the current discriminator's reward
-    into the batch with ``reward_transform``. The paper's default is one update
-    per 256 env steps.
+    so far: over a run it performs ``floor(frames / update_every_frames)``
+    discriminator updates, each on the agent batch and a fresh expert batch, at
+    most ``max_updates_per_call`` per call (a backlog, such as the one built up
+    during random warm-up frames, drains over the following batches instead of
+    fitting one batch many times); then it writes the current discriminator's
+    reward into the batch with ``reward_transform``. The paper's default is one
+    update per 256 env steps.
 
     Args:
         loss (DiscriminatorLoss): the discriminator objective (its keys
@@ -45,6 +47,7 @@ class AdversarialRewardUpdater:
         expert_observation_key (NestedKey, optional): Defaults to ``"observation"``.
         expert_action_key (NestedKey, optional): Defaults to ``"action"``.
         max_grad_norm (float, optional): gradient-norm clip (authors: 10). Defaults to ``10.0``.
+        max_updates_per_call (int, optional): cap on updates per call. Defaults to ``1``.
 
     Examples:
         >>> import torch
@@ -60,7 +63,8 @@ class AdversarialRewardUpdater:
         ...     DiscriminatorReward(disc), update_every_frames=4)
         >>> batch = TensorDict({"observation": torch.randn(8, 3), "action": -torch.ones(8, 2),
         ...                     ("next", "reward"): torch.zeros(8, 1)}, batch_size=[8])
-        >>> batch = updater(batch, frames=8)  # two updates are due at 8 frames
+        >>> batch = updater(batch, frames=8)  # two updates are due at 8 frames, one runs now
+        >>> batch = updater(batch, frames=8)  # and the other on the next batch
         >>> updater.num_updates, batch["next", "env_reward"].shape
         (2, torch.Size([8, 1]))
     """
@@ -78,6 +82,7 @@ class AdversarialRewardUpdater:
         expert_observation_key: NestedKey = "observation",
         expert_action_key: NestedKey = "action",
         max_grad_norm: float | None = 10.0,
+        max_updates_per_call: int = 1,
     ) -> None:
         if update_every_frames < 1:
             raise ValueError(f"update_every_frames must be >= 1, got {update_every_frames}")
@@ -89,6 +94,7 @@ class AdversarialRewardUpdater:
         self.agent_keys = (agent_observation_key, agent_action_key)
         self.expert_keys = (expert_observation_key, expert_action_key)
         self.max_grad_norm = max_grad_norm
+        self.max_updates_per_call = max_updates_per_call
         self.num_updates = 0
         self.last_metrics: TensorDictBase | None = None
         self._params = [p for g in optimizer.param_groups for p in g["params"]]
@@ -120,11 +126,12 @@ class AdversarialRewardUpdater:
         return out
 
     def maybe_update(self, agent_batch: TensorDictBase, frames: int) -> int:
-        """Runs the discriminator updates due at ``frames``; returns how many ran."""
+        """Runs the discriminator updates due at ``frames`` (capped); returns how many ran."""
         due = frames // self.update_every_frames - self.num_updates
-        for _ in range(max(due, 0)):
+        n = min(max(due, 0), self.max_updates_per_call)
+        for _ in range(n):
             self.update(agent_batch)
-        return max(due, 0)
+        return n
 
     def relabel(self, batch: TensorDictBase) -> TensorDictBase:
         """Writes the current discriminator's reward into ``batch``."""

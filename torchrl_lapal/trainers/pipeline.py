@@ -162,7 +162,9 @@ def train_cvae(
         loss.backward()
         optim.step()
         if it % 200 == 0:
-            bar.set_postfix(mse=f"{float(out['reconstruction_mse']):.4f}", kl=f"{float(out['kl']):.2f}")
+            bar.set_postfix(
+                mse=f"{float(out['reconstruction_mse']):.4f}", kl=f"{float(out['kl']):.2f}"
+            )
     cvae.eval()
     with torch.no_grad():
         obs, act = demos[observation_key], demos[action_key].to(cvae.action_loc.dtype)

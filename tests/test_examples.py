@@ -1,0 +1,80 @@
+"""Smoke tests of the example script with tiny budgets: it runs and writes what it promises."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = [
+    "env=ArmReach-4",
+    "num_demos=8",
+    "total_frames=512",
+    "frames_per_batch=64",
+    "num_envs=4",
+    "init_random_frames=128",
+    "utd=0.25",
+    "cvae_iterations=50",
+    "eval_every_frames=256",
+    "eval_episodes=4",
+    "batch_size=32",
+    "actor_cells=32,32",
+    "critic_cells=32,32",
+    "progress=false",
+]
+
+
+def _run(tmp_path, *args):
+    cmd = [
+        sys.executable,
+        str(ROOT / "examples" / "lapal_sac.py"),
+        *TINY,
+        f"run_dir={tmp_path}",
+        "exp_name=run",
+        *args,
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+
+
+@pytest.mark.parametrize("algo", ["lapal", "gail"])
+def test_example_runs_and_writes_its_outputs(tmp_path, algo):
+    proc = _run(tmp_path, f"algo={algo}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run = tmp_path / "run"
+    summary = json.loads((run / "summary.json").read_text())
+    for key in (
+        "algo",
+        "env",
+        "env_frames",
+        "wall_s",
+        "expert_return",
+        "final_return",
+        "normalized_return",
+    ):
+        assert key in summary
+    assert summary["algo"] == algo and summary["env_frames"] >= 512
+    assert summary["expert_return"] > summary["random_return"]
+    lines = (run / "eval.csv").read_text().strip().splitlines()
+    assert lines[0].startswith("env_frames,return_mean") and len(lines) >= 3
+    assert (run / "learning_curve.png").stat().st_size > 1000
+    assert (run / "checkpoint.pt").is_file()
+    assert any((run / "logs").rglob("*.csv"))
+
+
+def test_example_rejects_unknown_options(tmp_path):
+    proc = _run(tmp_path, "latnet_dim=3")
+    assert proc.returncode != 0 and "unknown option 'latnet_dim'" in proc.stderr
+
+
+def test_example_help_lists_options():
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "lapal_sac.py"), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0 and "latent_dim=4" in proc.stdout
