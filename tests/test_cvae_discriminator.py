@@ -96,7 +96,9 @@ def test_gradient_penalty_is_reported_and_differentiable():
     out = loss(data)
     assert out["loss_gradient_penalty"] > 0
     out["loss_gradient_penalty"].backward()
-    assert all(p.grad is not None for p in disc.parameters())
+    # Input gradients depend on every weight (not on the output bias).
+    weights = [m.weight for m in disc.net if isinstance(m, torch.nn.Linear)]
+    assert all(w.grad is not None and w.grad.abs().sum() > 0 for w in weights)
 
 
 def test_spectral_norm_bounds_layer_norms():
