@@ -26,7 +26,7 @@ import torch
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import Compose, TransformedEnv
-from torchrl.objectives import SACLoss, SoftUpdate
+from torchrl.objectives import SACLoss
 from torchrl.record.loggers import CSVLogger
 from tqdm.auto import tqdm
 
@@ -41,6 +41,7 @@ from torchrl_lapal.data import collect_demonstrations, episode_returns
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.trainers import (
     AdversarialRewardUpdater,
+    SACUpdater,
     evaluate_policy,
     is_arm_reach,
     make_base_env,
@@ -193,8 +194,7 @@ def main(cfg: Config) -> dict:
         actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, target_entropy="auto"
     )
     sac.make_value_estimator(gamma=cfg.gamma)
-    target_updater = SoftUpdate(sac, tau=cfg.tau)
-    sac_optim = torch.optim.Adam(sac.parameters(), lr=cfg.lr)
+    sac_step = SACUpdater(sac, lr=cfg.lr, tau=cfg.tau)
 
     # ---- discriminator, reward relabelling, buffers ----------------------------------------
     disc = Discriminator(
@@ -251,12 +251,7 @@ def main(cfg: Config) -> dict:
             batch = replay.sample()
             if not cfg.env_reward:
                 batch = updater(batch, frames)  # discriminator schedule + fresh rewards
-            losses = sac(batch)
-            total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
-            sac_optim.zero_grad(set_to_none=True)
-            total.backward()
-            sac_optim.step()
-            target_updater.step()
+            losses = sac_step(batch)
             updates += 1
             update_credit -= 1
         collector.update_policy_weights_()
@@ -272,7 +267,7 @@ def main(cfg: Config) -> dict:
                 "train/updates_per_s": updates / (time.time() - t_train),
             }
             if updates:
-                metrics.update({f"sac/{k}": float(v.detach()) for k, v in losses.items()})
+                metrics.update({f"sac/{k}": float(v) for k, v in losses.items()})
             if updater.last_metrics is not None:
                 metrics.update(
                     {f"discriminator/{k}": float(v) for k, v in updater.last_metrics.items()}
@@ -286,7 +281,7 @@ def main(cfg: Config) -> dict:
                 sac=sac,
                 disc=disc,
                 cvae=cvae,
-                sac_optim=sac_optim,
+                sac_optim=sac_step.optimizer,
                 disc_updater=updater,
             )
     bar.close()

@@ -78,3 +78,47 @@ def test_example_help_lists_options():
         timeout=120,
     )
     assert proc.returncode == 0 and "latent_dim=4" in proc.stdout
+
+
+def test_example_runs_on_a_mujoco_env_given_an_expert_file(tmp_path):
+    pytest.importorskip("mujoco")
+    from torchrl.data import Bounded
+
+    from torchrl_lapal.data import save_policy
+    from torchrl_lapal.modules.sac import make_sac_actor
+
+    # An untrained "expert" is enough to check the wiring end to end.
+    actor = make_sac_actor(17, Bounded(-1, 1, shape=(6,)), num_cells=(32, 32))
+    save_policy(
+        actor,
+        tmp_path / "expert",
+        observation_dim=17,
+        num_cells=(32, 32),
+        metadata={"env": "HalfCheetah-v5"},
+    )
+    cmd = [
+        sys.executable,
+        str(ROOT / "examples" / "lapal_sac.py"),
+        "env=HalfCheetah-v5",
+        f"expert_path={tmp_path / 'expert'}",
+        "num_demos=2",
+        "max_episode_steps=40",
+        "total_frames=256",
+        "num_envs=2",
+        "frames_per_batch=32",
+        "init_random_frames=64",
+        "utd=0.25",
+        "cvae_iterations=20",
+        "eval_every_frames=128",
+        "eval_episodes=2",
+        "batch_size=32",
+        "actor_cells=32,32",
+        "critic_cells=32,32",
+        "progress=false",
+        f"run_dir={tmp_path}",
+        "exp_name=cheetah",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((tmp_path / "cheetah" / "summary.json").read_text())
+    assert summary["env"] == "HalfCheetah-v5" and summary["env_frames"] >= 256

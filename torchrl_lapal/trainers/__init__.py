@@ -9,10 +9,12 @@ from torchrl_lapal.trainers.pipeline import (
     random_policy,
     train_cvae,
 )
+from torchrl_lapal.trainers.sac import SACUpdater
 
 __all__ = [
     "AdversarialRewardUpdater",
     "DiscriminatorHook",
+    "SACUpdater",
     "evaluate_policy",
     "is_arm_reach",
     "make_base_env",

@@ -1,0 +1,183 @@
+"""LAPAL vs GAIL on ArmReach with N joints, several seeds, equal env frames.
+
+Runs ``examples/lapal_sac.py`` once per (N, algo, seed) as separate processes
+(``--jobs`` at a time, each with ``threads`` torch threads), skips runs whose
+``summary.json`` already exists (so an interrupted sweep resumes), then writes:
+
+* ``<out>/results.csv``: one row per run (summary fields);
+* ``<out>/curves.csv``: every evaluation of every run (tidy);
+* ``<out>/table.md``: mean ± std of the final normalized return per (N, algo);
+* ``<out>/curves.png``: mean ± std normalized return vs env frames, one panel per N.
+
+Usage::
+
+    python benchmarks/arm_reach_table.py --joints 2 10 30 --seeds 0 1 2 --frames 20000 --jobs 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_one(out: Path, n: int, algo: str, seed: int, args) -> subprocess.Popen | None:
+    name = f"ArmReach-{n}__{algo}__{seed}"
+    if (out / "runs" / name / "summary.json").is_file():
+        return None
+    cmd = [
+        sys.executable,
+        str(ROOT / "examples" / "lapal_sac.py"),
+        f"env=ArmReach-{n}",
+        f"algo={algo}",
+        f"seed={seed}",
+        f"total_frames={args.frames}",
+        f"threads={args.threads}",
+        "progress=false",
+        f"run_dir={out / 'runs'}",
+        f"exp_name={name}",
+        f"eval_every_frames={args.eval_every}",
+        *args.overrides,
+    ]
+    log = open(out / "runs" / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+
+
+def collect(out: Path) -> list[dict]:
+    rows = []
+    for summary in sorted((out / "runs").glob("*/summary.json")):
+        rows.append({**json.loads(summary.read_text()), "run": summary.parent.name})
+    return rows
+
+
+def write_outputs(out: Path, rows: list[dict], args) -> None:
+    if not rows:
+        return
+    keys = [
+        "run",
+        "env",
+        "algo",
+        "seed",
+        "env_frames",
+        "sac_updates",
+        "wall_s",
+        "expert_return",
+        "random_return",
+        "final_return",
+        "normalized_return",
+        "best_normalized_return",
+    ]
+    with open(out / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    curves = []
+    for row in rows:
+        with open(out / "runs" / row["run"] / "eval.csv") as f:
+            for r in csv.DictReader(f):
+                curves.append({"env": row["env"], "algo": row["algo"], "seed": row["seed"], **r})
+    with open(out / "curves.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(curves[0]))
+        w.writeheader()
+        w.writerows(curves)
+    groups: dict[tuple[str, str], list[float]] = {}
+    for row in rows:
+        groups.setdefault((row["env"], row["algo"]), []).append(row["normalized_return"])
+    envs = sorted({e for e, _ in groups}, key=lambda e: int(e.split("-")[1]))
+    algos = sorted({a for _, a in groups}, reverse=True)
+    lines = [
+        f"Final normalized return (mean ± std over seeds; n = seeds) at {args.frames} env frames.",
+        "",
+        "| env | " + " | ".join(algos) + " |",
+        "|---|" + "---|" * len(algos),
+    ]
+    for env in envs:
+        cells = []
+        for algo in algos:
+            v = groups.get((env, algo), [])
+            sd = statistics.pstdev(v) if len(v) > 1 else 0.0
+            cells.append(f"{statistics.mean(v):.3f} ± {sd:.3f} (n={len(v)})" if v else "-")
+        lines.append(f"| {env} | " + " | ".join(cells) + " |")
+    cmd = "python benchmarks/arm_reach_table.py " + " ".join(sys.argv[1:])
+    lines += ["", f"Command: `{cmd}`", ""]
+    (out / "table.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    plot(out, curves, envs, algos)
+
+
+def plot(out: Path, curves: list[dict], envs: list[str], algos: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(envs), figsize=(4.2 * len(envs), 3.4), dpi=110, squeeze=False)
+    for ax, env in zip(axes[0], envs):
+        for algo in algos:
+            by_frames: dict[int, list[float]] = {}
+            for c in curves:
+                if c["env"] == env and c["algo"] == algo:
+                    by_frames.setdefault(int(c["env_frames"]), []).append(
+                        float(c["normalized_return"])
+                    )
+            xs = sorted(by_frames)
+            if not xs:
+                continue
+            m = [statistics.mean(by_frames[x]) for x in xs]
+            s = [statistics.pstdev(by_frames[x]) for x in xs]
+            ax.plot(xs, m, label=f"{algo} (n={len(by_frames[xs[0]])})")
+            ax.fill_between(
+                xs, [a - b for a, b in zip(m, s)], [a + b for a, b in zip(m, s)], alpha=0.2
+            )
+        ax.axhline(1.0, color="k", ls="--", lw=0.8)
+        ax.set_title(env)
+        ax.set_xlabel("env frames")
+        ax.set_ylim(-0.2, 1.15)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("normalized return")
+    axes[0][0].legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(out / "curves.png")
+    plt.close(fig)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--joints", type=int, nargs="+", default=[2, 10, 30])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--algos", nargs="+", default=["lapal", "gail"])
+    p.add_argument("--frames", type=int, default=20_000)
+    p.add_argument("--eval-every", type=int, default=4_000)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "arm_reach")
+    p.add_argument("overrides", nargs="*", help="extra key=value options for lapal_sac.py")
+    args = p.parse_args()
+    (args.out / "runs").mkdir(parents=True, exist_ok=True)
+    todo = [(n, a, s) for s in args.seeds for n in args.joints for a in args.algos]
+    running: list[subprocess.Popen] = []
+    t0 = time.time()
+    for n, algo, seed in todo:
+        while len(running) >= args.jobs:
+            running = [r for r in running if r.poll() is None]
+            time.sleep(2)
+        proc = run_one(args.out, n, algo, seed, args)
+        if proc is not None:
+            print(f"[{time.time() - t0:7.0f}s] started ArmReach-{n} {algo} seed {seed}", flush=True)
+            running.append(proc)
+    for r in running:
+        r.wait()
+    write_outputs(args.out, collect(args.out), args)
+
+
+if __name__ == "__main__":
+    main()
