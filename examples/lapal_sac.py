@@ -10,7 +10,9 @@ Usage::
 
 Everything lands in ``<run_dir>/<env>__<algo>__<seed>__<time>/``: ``config.json``,
 ``eval.csv``, CSV logs (or wandb with ``logger=wandb``), ``learning_curve.png``,
-``checkpoint.pt`` and ``summary.json``.
+``checkpoint.pt`` and ``summary.json``. ``exp_name=<name> resume=true`` continues a
+crashed run from its last checkpoint (networks, optimisers, frame counters and
+curve; the replay buffer is not saved and is refilled by the current policy).
 """
 
 from __future__ import annotations
@@ -25,28 +27,25 @@ from pathlib import Path
 import torch
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import Compose, TransformedEnv
+from torchrl.envs import TransformedEnv
 from torchrl.objectives import SACLoss
-from torchrl.record.loggers import CSVLogger
 from tqdm.auto import tqdm
 
-from torchrl_lapal import (
-    ActionCVAE,
-    Discriminator,
-    DiscriminatorLoss,
-    DiscriminatorReward,
-    LatentActionTransform,
-)
+from torchrl_lapal import ActionCVAE, Discriminator, LatentActionTransform
 from torchrl_lapal.data import collect_demonstrations, episode_returns
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.trainers import (
-    AdversarialRewardUpdater,
+    EvalCurve,
     SACUpdater,
     evaluate_policy,
     is_arm_reach,
+    load_checkpoint,
+    make_adversarial_updater,
     make_base_env,
     make_expert_policy,
+    make_logger,
     random_policy,
+    save_checkpoint,
     train_cvae,
 )
 from torchrl_lapal.utils import apply_overrides, config_help
@@ -75,10 +74,10 @@ class Config:
         0.03, "ArmReach demonstrator's task-space noise (fraction of reach per step)"
     )
     max_episode_steps: int = opt(1000, "rollout cap for demos and evaluation")
-    total_frames: int = opt(40_000, "env frames of adversarial training")
+    total_frames: int = opt(30_000, "env frames of adversarial training")
     num_envs: int = opt(8, "envs stepped together by the collector")
     frames_per_batch: int = opt(64, "frames per collector batch")
-    utd: float = opt(0.5, "SAC updates per env frame")
+    utd: float = opt(1.0, "SAC updates per env frame")
     init_random_frames: int = opt(2_000, "uniform random (latent) actions before the policy acts")
     batch_size: int = opt(256, "SAC and discriminator batch size")
     buffer_size: int = opt(1_000_000, "agent replay buffer capacity")
@@ -94,179 +93,189 @@ class Config:
     cvae_lr: float = opt(3e-4, "CVAE learning rate")
     disc_lr: float = opt(3e-4, "discriminator learning rate (paper: 3e-5 over 6M frames)")
     disc_every_frames: int = opt(16, "env frames per discriminator update (paper: 256)")
-    reward_form: str = opt("gail", "gail (-log(1-D)), log_d (log D) or airl (logit)")
+    reward_form: str = opt(
+        "log_d", "log_d (log D, authors' configs), gail (-log(1-D)) or airl (logit)"
+    )
     gradient_penalty: float = opt(0.0, "discriminator gradient-penalty weight")
     spectral_norm: bool = opt(False, "spectral norm on the discriminator")
-    eval_every_frames: int = opt(4_000, "env frames between evaluations")
+    eval_every_frames: int = opt(5_000, "env frames between evaluations")
     eval_episodes: int = opt(16, "deterministic episodes per evaluation")
     logger: str = opt("csv", "csv, wandb or none")
     wandb_mode: str = opt("offline", "offline or online (logger=wandb)")
     run_dir: str = opt("runs", "parent folder of run folders")
     exp_name: str | None = opt(None, "run folder name (default <env>__<algo>__<seed>__<time>)")
+    resume: bool = opt(False, "continue <run_dir>/<exp_name> from its checkpoint.pt")
     progress: bool = opt(True, "progress bars")
 
 
 def main(cfg: Config) -> dict:
     if cfg.algo not in ("lapal", "gail"):
         raise ValueError(f"algo must be 'lapal' or 'gail', got {cfg.algo!r}")
+    if cfg.resume and not cfg.exp_name:
+        raise ValueError("resume=true needs exp_name=<the run folder to continue>")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     t_start = time.time()
     name = cfg.exp_name or f"{cfg.env}__{cfg.algo}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     run = Path(cfg.run_dir) / name
+    if cfg.resume and not (run / "checkpoint.pt").is_file():
+        raise FileNotFoundError(f"resume=true but there is no {run / 'checkpoint.pt'} to resume from")
+    ckpt = load_checkpoint(run / "checkpoint.pt") if cfg.resume else None
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
-    logger = make_logger(cfg, run, name)
+    logger = make_logger(
+        cfg.logger, run, name, wandb_mode=cfg.wandb_mode, config=dataclasses.asdict(cfg)
+    )
     env_kw = {
         "num_joints": cfg.num_joints,
         "device": cfg.device,
         "env_kwargs": json.loads(cfg.env_kwargs),
     }
+    batched = is_arm_reach(cfg.env)  # ArmReach runs many episodes as one batched env
 
-    # ---- expert and demonstrations --------------------------------------------------
+    # ---- expert, demonstrations and reference returns --------------------------------
     demo_env = make_base_env(
-        cfg.env,
-        num_envs=cfg.num_demos if is_arm_reach(cfg.env) else 1,
-        seed=cfg.seed + 1000,
-        **env_kw,
+        cfg.env, num_envs=cfg.num_demos if batched else 1, seed=cfg.seed + 1000, **env_kw
     )
     expert = make_expert_policy(cfg.env, demo_env, cfg.expert_path, noise_std=cfg.demo_noise)
     demos = collect_demonstrations(demo_env, expert, cfg.num_demos, max_steps=cfg.max_episode_steps)
-    demo_return = float(episode_returns(demos).mean())
-    obs_dim = demos["observation"].shape[-1]
-    action_spec = demo_env.action_spec
-    low, high = (
-        action_spec.space.low.reshape(-1, action_spec.shape[-1])[0],
-        action_spec.space.high.reshape(-1, action_spec.shape[-1])[0],
-    )
-
-    # ---- reference returns on the evaluation env -------------------------------------
+    obs_dim, action_spec = demos["observation"].shape[-1], demo_env.action_spec
     eval_base = make_base_env(
-        cfg.env,
-        num_envs=cfg.eval_episodes if is_arm_reach(cfg.env) else 1,
-        seed=cfg.seed + 2000,
-        **env_kw,
+        cfg.env, num_envs=cfg.eval_episodes if batched else 1, seed=cfg.seed + 2000, **env_kw
     )
     eval_kw = {"num_episodes": cfg.eval_episodes, "max_steps": cfg.max_episode_steps}
-    expert_return, _ = evaluate_policy(eval_base, expert, **eval_kw)
-    random_return, _ = evaluate_policy(eval_base, random_policy(eval_base), **eval_kw)
+    curve = EvalCurve(
+        run / "eval.csv",
+        expert_return=evaluate_policy(eval_base, expert, **eval_kw)[0],
+        random_return=evaluate_policy(eval_base, random_policy(eval_base), **eval_kw)[0],
+    )
     print(
-        f"[{name}] expert return {expert_return:.2f} (demos {demo_return:.2f}), random {random_return:.2f}"
+        f"[{name}] expert return {curve.expert_return:.2f} (demos {float(episode_returns(demos).mean()):.2f}), "
+        f"random {curve.random_return:.2f}"
     )
 
-    # ---- latent action space (LAPAL) ---------------------------------------------------
+    # ---- latent action space (LAPAL): pre-train the CVAE, then freeze it --------------
     cvae = None
     collect_env = make_base_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, **env_kw)
     eval_env = eval_base
     if cfg.algo == "lapal":
+        bounds = (
+            action_spec.space.low.reshape(-1, action_spec.shape[-1])[0],
+            action_spec.space.high.reshape(-1, action_spec.shape[-1])[0],
+        )
         cvae = ActionCVAE(
             obs_dim,
             action_spec.shape[-1],
             latent_dim=cfg.latent_dim,
-            action_low=low,
-            action_high=high,
+            action_low=bounds[0],
+            action_high=bounds[1],
         ).to(cfg.device)
-        cvae_metrics = train_cvae(
-            cvae,
-            demos,
-            iterations=cfg.cvae_iterations,
-            batch_size=cfg.batch_size,
-            lr=cfg.cvae_lr,
-            beta=cfg.cvae_beta,
-            progress=cfg.progress,
-        )
-        cvae.requires_grad_(False)  # task-agnostic: the CVAE is frozen from here on
-        log(logger, {f"cvae/{k}": v for k, v in cvae_metrics.items()}, 0)
-        print(f"[{name}] CVAE reconstruction MSE {cvae_metrics['reconstruction_mse']:.5f}")
+        if ckpt is not None:
+            cvae.load_state_dict(ckpt["cvae"])
+        else:
+            metrics = train_cvae(
+                cvae,
+                demos,
+                iterations=cfg.cvae_iterations,
+                batch_size=cfg.batch_size,
+                lr=cfg.cvae_lr,
+                beta=cfg.cvae_beta,
+                progress=cfg.progress,
+            )
+            log(logger, {f"cvae/{k}": v for k, v in metrics.items()}, 0)
+            print(f"[{name}] CVAE reconstruction MSE {metrics['reconstruction_mse']:.5f}")
+        cvae.eval().requires_grad_(False)
         collect_env = TransformedEnv(collect_env, LatentActionTransform(cvae))
         eval_env = TransformedEnv(eval_base, LatentActionTransform(cvae))
-    policy_spec = collect_env.action_spec
-    policy_dim = policy_spec.shape[-1]
+    policy_spec = collect_env.action_spec[(0,) * (collect_env.action_spec.ndim - 1)]
 
-    # ---- SAC in the (latent) action space ------------------------------------------------
-    actor = make_sac_actor(
-        obs_dim, policy_spec[(0,) * (policy_spec.ndim - 1)], num_cells=cfg.actor_cells
-    ).to(cfg.device)
-    critic = make_sac_critic(obs_dim, policy_dim, num_cells=cfg.critic_cells).to(cfg.device)
-    with torch.no_grad():
-        actor(collect_env.fake_tensordict().reshape(-1)[:1])
+    # ---- SAC in the (latent) action space, discriminator and relabelling ------------------
+    actor = make_sac_actor(obs_dim, policy_spec, num_cells=cfg.actor_cells).to(cfg.device)
+    critic = make_sac_critic(obs_dim, policy_spec.shape[-1], num_cells=cfg.critic_cells).to(
+        cfg.device
+    )
     sac = SACLoss(
-        actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, target_entropy="auto"
+        actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=policy_spec
     )
     sac.make_value_estimator(gamma=cfg.gamma)
     sac_step = SACUpdater(sac, lr=cfg.lr, tau=cfg.tau)
-
-    # ---- discriminator, reward relabelling, buffers ----------------------------------------
     disc = Discriminator(
-        obs_dim, cfg.latent_dim if cvae is not None else policy_dim, spectral_norm=cfg.spectral_norm
+        obs_dim,
+        cfg.latent_dim if cvae is not None else policy_spec.shape[-1],
+        spectral_norm=cfg.spectral_norm,
     ).to(cfg.device)
-    disc_loss = DiscriminatorLoss(disc, action_encoder=cvae, gradient_penalty=cfg.gradient_penalty)
-    env_action_key = ("next", "env_action") if cvae is not None else "action"
-    if cvae is not None:
-        reward_transform = Compose(
-            LatentActionTransform(cvae, decode=False),
-            DiscriminatorReward(disc, action_key="latent_action", form=cfg.reward_form),
-        )
-    else:
-        reward_transform = DiscriminatorReward(disc, action_key="action", form=cfg.reward_form)
-    expert_buffer = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(demos.shape[0], device=cfg.device), batch_size=cfg.batch_size
-    )
-    expert_buffer.extend(demos.select("observation", "action"))
-    updater = AdversarialRewardUpdater(
-        disc_loss,
-        torch.optim.Adam(disc.parameters(), lr=cfg.disc_lr),
-        expert_buffer,
-        reward_transform,
+    updater = make_adversarial_updater(
+        disc,
+        demos,
+        cvae=cvae,
+        reward_form=cfg.reward_form,
+        lr=cfg.disc_lr,
         update_every_frames=cfg.disc_every_frames,
-        agent_action_key=env_action_key,
+        batch_size=cfg.batch_size,
+        gradient_penalty=cfg.gradient_penalty,
+        device=cfg.device,
     )
+    frames = 0
+    if ckpt is not None:
+        sac.load_state_dict(ckpt["sac"])
+        sac_step.optimizer.load_state_dict(ckpt["sac_optimizer"])
+        sac_step.num_updates = ckpt["sac_updates"]
+        disc.load_state_dict(ckpt["discriminator"])
+        updater.load_state_dict(ckpt["discriminator_updater"])
+        frames = ckpt["frames"]
+        curve.rows = [r for r in EvalCurve.read(run / "eval.csv") if r[0] <= frames]
+        print(f"[{name}] resumed at {frames} env frames, {sac_step.num_updates} SAC updates")
     replay = TensorDictReplayBuffer(
         storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
     )
+    # A resumed run refills its (unsaved) buffer with the current policy before updating.
+    learning_starts = frames + cfg.init_random_frames
     collector = Collector(
         collect_env,
         actor,
         frames_per_batch=cfg.frames_per_batch,
-        total_frames=cfg.total_frames,
-        init_random_frames=cfg.init_random_frames,
+        total_frames=max(cfg.total_frames - frames, cfg.frames_per_batch),
+        init_random_frames=0 if ckpt is not None else cfg.init_random_frames,
         device=cfg.device,
     )
 
-    # ---- training loop ------------------------------------------------------------------------
-    curve = [(0, *evaluate_policy(eval_env, actor, **eval_kw))]
-    write_eval(run, curve, expert_return, random_return)
-    frames, updates, update_credit, next_eval = 0, 0, 0.0, cfg.eval_every_frames
+    # ---- training loop ----------------------------------------------------------------------
+    if not curve.rows:
+        curve.add(0, *evaluate_policy(eval_env, actor, **eval_kw))
+    next_eval = (frames // cfg.eval_every_frames + 1) * cfg.eval_every_frames
     bar = tqdm(
-        total=cfg.total_frames, desc=f"{cfg.algo} SAC", disable=not cfg.progress, mininterval=1.0
+        total=cfg.total_frames,
+        initial=frames,
+        desc=f"{cfg.algo} SAC",
+        disable=not cfg.progress,
+        mininterval=1.0,
     )
-    t_train = time.time()
+    t_train, updates_at_start, update_credit = time.time(), sac_step.num_updates, 0.0
     for data in collector:
         replay.extend(data.reshape(-1))
         frames += data.numel()
         bar.update(data.numel())
-        if frames >= cfg.init_random_frames:
+        if frames >= learning_starts:
             update_credit += cfg.utd * data.numel()
         while update_credit >= 1:
             batch = replay.sample()
             if not cfg.env_reward:
-                batch = updater(batch, frames)  # discriminator schedule + fresh rewards
+                batch = updater(batch, frames)  # discriminator schedule + rewards of the current D
             losses = sac_step(batch)
-            updates += 1
             update_credit -= 1
         collector.update_policy_weights_()
         if frames >= next_eval or frames >= cfg.total_frames:
             next_eval += cfg.eval_every_frames
             mean, std = evaluate_policy(eval_env, actor, **eval_kw)
-            curve.append((frames, mean, std))
-            write_eval(run, curve, expert_return, random_return)
+            curve.add(frames, mean, std)
             metrics = {
                 "eval/return": mean,
-                "eval/normalized_return": normalize(mean, expert_return, random_return),
-                "train/updates": updates,
-                "train/updates_per_s": updates / (time.time() - t_train),
+                "eval/normalized_return": curve.normalized(mean),
+                "train/updates": sac_step.num_updates,
+                "train/updates_per_s": (sac_step.num_updates - updates_at_start)
+                / (time.time() - t_train),
             }
-            if updates:
+            if frames >= learning_starts:
                 metrics.update({f"sac/{k}": float(v) for k, v in losses.items()})
             if updater.last_metrics is not None:
                 metrics.update(
@@ -276,36 +285,37 @@ def main(cfg: Config) -> dict:
             bar.set_postfix(ret=f"{mean:.1f}", norm=f"{metrics['eval/normalized_return']:.2f}")
             save_checkpoint(
                 run / "checkpoint.pt",
-                frames,
-                actor=actor,
-                sac=sac,
-                disc=disc,
-                cvae=cvae,
-                sac_optim=sac_step.optimizer,
-                disc_updater=updater,
+                {
+                    "frames": frames,
+                    "sac": sac.state_dict(),
+                    "sac_optimizer": sac_step.optimizer.state_dict(),
+                    "sac_updates": sac_step.num_updates,
+                    "discriminator": disc.state_dict(),
+                    "discriminator_updater": updater.state_dict(),
+                    **({"cvae": cvae.state_dict()} if cvae is not None else {}),
+                },
             )
     bar.close()
     collector.shutdown()
 
-    # ---- summary --------------------------------------------------------------------------------
-    final_return = curve[-1][1]
+    # ---- summary ----------------------------------------------------------------------------
+    final = curve.rows[-1][1]
     summary = {
         "algo": cfg.algo,
         "env": cfg.env,
         "seed": cfg.seed,
         "env_frames": frames,
-        "sac_updates": updates,
+        "sac_updates": sac_step.num_updates,
+        "discriminator_updates": updater.num_updates,
         "wall_s": round(time.time() - t_start, 1),
         "train_wall_s": round(time.time() - t_train, 1),
-        "expert_return": expert_return,
-        "random_return": random_return,
-        "final_return": final_return,
-        "normalized_return": normalize(final_return, expert_return, random_return),
-        "best_normalized_return": max(
-            normalize(r, expert_return, random_return) for _, r, _ in curve
-        ),
-        "discriminator_updates": updater.num_updates,
-        "machine": f"{torch.get_num_threads()} CPU threads, {cfg.device}",
+        "expert_return": curve.expert_return,
+        "random_return": curve.random_return,
+        "final_return": final,
+        "normalized_return": curve.normalized(final),
+        "best_normalized_return": max(curve.normalized(r) for _, r, _ in curve.rows),
+        "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}",
+        "resumed": ckpt is not None,
     }
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     plot_learning_curve(run / "eval.csv", run / "learning_curve.png", title=name)
@@ -313,50 +323,10 @@ def main(cfg: Config) -> dict:
     return summary
 
 
-def normalize(ret: float, expert: float, random: float) -> float:
-    return (ret - random) / (expert - random)
-
-
-def write_eval(run: Path, curve, expert_return: float, random_return: float) -> None:
-    lines = ["env_frames,return_mean,return_std,normalized_return,expert_return,random_return"]
-    lines += [
-        f"{f},{m:.4f},{s:.4f},{normalize(m, expert_return, random_return):.4f},"
-        f"{expert_return:.4f},{random_return:.4f}"
-        for f, m, s in curve
-    ]
-    (run / "eval.csv").write_text("\n".join(lines) + "\n")
-
-
-def make_logger(cfg: Config, run: Path, name: str):
-    if cfg.logger == "csv":
-        return CSVLogger(exp_name="logs", log_dir=str(run))
-    if cfg.logger == "wandb":
-        from torchrl.record.loggers import WandbLogger
-
-        return WandbLogger(
-            exp_name=name,
-            save_dir=str(run),
-            project="torchrl_lapal",
-            offline=cfg.wandb_mode == "offline",
-            config=dataclasses.asdict(cfg),
-        )
-    if cfg.logger == "none":
-        return None
-    raise ValueError(f"logger must be csv, wandb or none, got {cfg.logger!r}")
-
-
 def log(logger, metrics: dict, step: int) -> None:
     if logger is not None:
         for key, value in metrics.items():
             logger.log_scalar(key, float(value), step=step)
-
-
-def save_checkpoint(path: Path, frames: int, *, disc_updater, **modules) -> None:
-    state = {"frames": frames, "discriminator_updater": disc_updater.state_dict()}
-    state.update({k: m.state_dict() for k, m in modules.items() if m is not None})
-    tmp = path.with_suffix(".tmp")
-    torch.save(state, tmp)
-    tmp.replace(path)  # atomic: a crash never leaves a half-written checkpoint
 
 
 if __name__ == "__main__":

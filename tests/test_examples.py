@@ -122,3 +122,21 @@ def test_example_runs_on_a_mujoco_env_given_an_expert_file(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((tmp_path / "cheetah" / "summary.json").read_text())
     assert summary["env"] == "HalfCheetah-v5" and summary["env_frames"] >= 256
+
+
+def test_example_resumes_from_its_checkpoint(tmp_path):
+    first = _run(tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    rows_before = (tmp_path / "run" / "eval.csv").read_text().strip().splitlines()
+    second = _run(tmp_path, "resume=true", "total_frames=768")
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert "resumed at 512 env frames" in second.stdout
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["resumed"] and summary["env_frames"] >= 768
+    rows_after = (tmp_path / "run" / "eval.csv").read_text().strip().splitlines()
+    assert rows_after[: len(rows_before)] == rows_before and len(rows_after) > len(rows_before)
+
+
+def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):
+    proc = _run(tmp_path, "resume=true", "exp_name=never_ran")
+    assert proc.returncode != 0 and "checkpoint.pt" in proc.stderr

@@ -117,6 +117,6 @@ def test_hook_runs_inside_torchrl_sac_trainer():
     last = seen[-1]
     with torch.no_grad():
         z = cvae.encode(last["observation"], last["next", "env_action"])
-        expected = torch.nn.functional.softplus(disc(last["observation"], z))
+        expected = -torch.nn.functional.softplus(-disc(last["observation"], z))  # log D
     torch.testing.assert_close(last["next", "reward"], expected)
     assert (last["next", "env_reward"] <= 0).all()

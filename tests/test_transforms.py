@@ -5,7 +5,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import Compose, RewardSum, SerialEnv, StepCounter, TransformedEnv
+from torchrl.envs import Compose, ParallelEnv, RewardSum, SerialEnv, StepCounter, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_lapal import (
@@ -62,6 +62,21 @@ def test_serial_env_with_transform_inside_workers(cvae):
     env = SerialEnv(2, lambda: TransformedEnv(ArmReachEnv(N, seed=1), LatentActionTransform(cvae)))
     check_env_specs(env)
     env.close()
+
+
+def test_parallel_env(cvae):
+    env = TransformedEnv(
+        ParallelEnv(2, lambda: ArmReachEnv(N, seed=1), mp_start_method="fork"),
+        LatentActionTransform(cvae),
+    )
+    try:
+        check_env_specs(env)
+        data = env.rollout(3)
+        torch.testing.assert_close(
+            data["next", "env_action"], cvae.decode(data["observation"], data["action"])
+        )
+    finally:
+        env.close()
 
 
 def test_collector_keeps_env_action(cvae):
@@ -161,7 +176,7 @@ def test_discriminator_reward_on_env(cvae):
     disc = Discriminator(OBS, LAT, num_cells=(16,))
     env = TransformedEnv(
         ArmReachEnv(N, batch_size=[2], seed=0),
-        Compose(LatentActionTransform(cvae), DiscriminatorReward(disc, action_encoder=cvae)),
+        Compose(LatentActionTransform(cvae), DiscriminatorReward(disc, action_encoder=cvae, form="gail")),
     )
     check_env_specs(env)
     data = env.rollout(3)

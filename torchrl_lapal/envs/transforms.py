@@ -221,7 +221,7 @@ class DiscriminatorReward(Transform):
         reward_key (NestedKey, optional): learned reward output. Defaults to ``("next", "reward")``.
         env_reward_key (NestedKey, optional): where the env's reward is kept.
             Defaults to ``("next", "env_reward")``.
-        form (str, optional): reward form. Defaults to ``"gail"`` (``-log(1 - D)``).
+        form (str, optional): reward form. Defaults to ``"log_d"`` (``log D``).
 
     Examples:
         >>> import torch
@@ -244,7 +244,7 @@ class DiscriminatorReward(Transform):
         action_key: NestedKey = "action",
         reward_key: NestedKey = ("next", "reward"),
         env_reward_key: NestedKey = ("next", "env_reward"),
-        form: str = "gail",
+        form: str = "log_d",
     ) -> None:
         # Keys are kept as attributes: on an env the reward goes to the next step's
         # tensordict, which ``in_keys``/``out_keys`` cannot express.

@@ -2,11 +2,16 @@
 
 from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater, DiscriminatorHook
 from torchrl_lapal.trainers.pipeline import (
+    EvalCurve,
     evaluate_policy,
     is_arm_reach,
+    load_checkpoint,
+    make_adversarial_updater,
     make_base_env,
     make_expert_policy,
+    make_logger,
     random_policy,
+    save_checkpoint,
     train_cvae,
 )
 from torchrl_lapal.trainers.sac import SACUpdater
@@ -14,11 +19,16 @@ from torchrl_lapal.trainers.sac import SACUpdater
 __all__ = [
     "AdversarialRewardUpdater",
     "DiscriminatorHook",
+    "EvalCurve",
     "SACUpdater",
     "evaluate_policy",
     "is_arm_reach",
+    "load_checkpoint",
+    "make_adversarial_updater",
     "make_base_env",
     "make_expert_policy",
+    "make_logger",
     "random_policy",
+    "save_checkpoint",
     "train_cvae",
 ]

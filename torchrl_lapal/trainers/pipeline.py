@@ -2,28 +2,41 @@
 
 from __future__ import annotations
 
+import csv
 import re
 from collections.abc import Callable
+from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import DoubleToFloat, EnvBase, GymEnv, SerialEnv, TransformedEnv
+from torchrl.envs import Compose, DoubleToFloat, EnvBase, GymEnv, SerialEnv, TransformedEnv
+from torchrl.envs.transforms import Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.record.loggers import CSVLogger
 from tqdm.auto import tqdm
 
 from torchrl_lapal.data.policies import load_policy
 from torchrl_lapal.envs.arm_reach import ArmReachEnv, ArmReachExpert
+from torchrl_lapal.envs.transforms import DiscriminatorReward, LatentActionTransform
 from torchrl_lapal.modules.cvae import ActionCVAE
+from torchrl_lapal.modules.discriminator import Discriminator
 from torchrl_lapal.objectives.cvae import CVAELoss, gaussian_kl
+from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
+from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater
 
 __all__ = [
+    "EvalCurve",
     "evaluate_policy",
     "is_arm_reach",
+    "load_checkpoint",
+    "make_adversarial_updater",
     "make_base_env",
     "make_expert_policy",
+    "make_logger",
     "random_policy",
+    "save_checkpoint",
     "train_cvae",
 ]
 
@@ -173,3 +186,131 @@ def train_cvae(
         mean, std = cvae.posterior(obs, act)
         kl = float(gaussian_kl(mean, std).mean())
     return {"reconstruction_mse": mse, "kl": kl}
+
+
+def make_adversarial_updater(
+    discriminator: Discriminator,
+    demos: TensorDictBase,
+    *,
+    cvae: ActionCVAE | None = None,
+    train_encoder: bool = False,
+    reward_form: str = "log_d",
+    lr: float = 3e-5,
+    update_every_frames: int = 256,
+    batch_size: int = 256,
+    gradient_penalty: float = 0.0,
+    device: str | torch.device = "cpu",
+) -> AdversarialRewardUpdater:
+    """Wires the discriminator side of LAPAL (``cvae`` given) or GAIL (``cvae=None``).
+
+    Builds the expert buffer from ``demos`` (``observation``, env ``action``), the
+    :class:`DiscriminatorLoss` (encoding env actions with ``cvae`` for LAPAL), the
+    relabelling transform (``LatentActionTransform`` encode + ``DiscriminatorReward``
+    for LAPAL; ``DiscriminatorReward`` on the env action for GAIL) and an Adam
+    optimiser over the discriminator (plus the encoder when ``train_encoder``).
+    Agent batches are read at ``("next", "env_action")`` for LAPAL, ``"action"`` for GAIL.
+    """
+    loss = DiscriminatorLoss(
+        discriminator,
+        action_encoder=cvae,
+        train_encoder=train_encoder,
+        gradient_penalty=gradient_penalty,
+    )
+    reward: Transform
+    if cvae is not None:
+        reward = Compose(
+            LatentActionTransform(cvae, decode=False),
+            DiscriminatorReward(discriminator, action_key="latent_action", form=reward_form),
+        )
+    else:
+        reward = DiscriminatorReward(discriminator, action_key="action", form=reward_form)
+    expert_buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(demos.shape[0], device=device), batch_size=batch_size
+    )
+    expert_buffer.extend(demos.select("observation", "action"))
+    params = list(discriminator.parameters())
+    if train_encoder and cvae is not None:
+        params += list(cvae.encoder.parameters())
+    return AdversarialRewardUpdater(
+        loss,
+        torch.optim.Adam(params, lr=lr),
+        expert_buffer,
+        reward,
+        update_every_frames=update_every_frames,
+        agent_action_key=("next", "env_action") if cvae is not None else "action",
+    )
+
+
+class EvalCurve:
+    """Evaluations of a run, normalized with the expert and random returns, kept as ``eval.csv``.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     curve = EvalCurve(d + "/eval.csv", expert_return=-5.0, random_return=-40.0)
+        ...     curve.add(1000, -12.0, 3.0)
+        ...     round(curve.normalized(-12.0), 3), len(EvalCurve.read(d + "/eval.csv"))
+        (0.8, 1)
+    """
+
+    HEADER = "env_frames,return_mean,return_std,normalized_return,expert_return,random_return"
+
+    def __init__(self, path: str | Path, *, expert_return: float, random_return: float) -> None:
+        self.path = Path(path)
+        self.expert_return = expert_return
+        self.random_return = random_return
+        self.rows: list[tuple[int, float, float]] = []
+
+    def normalized(self, ret: float) -> float:
+        """``(ret - random) / (expert - random)``."""
+        return (ret - self.random_return) / (self.expert_return - self.random_return)
+
+    def add(self, frames: int, mean: float, std: float) -> None:
+        """Appends an evaluation and rewrites the CSV (small, so a crash loses nothing)."""
+        self.rows.append((int(frames), float(mean), float(std)))
+        lines = [self.HEADER] + [
+            f"{f},{m:.4f},{s:.4f},{self.normalized(m):.4f},{self.expert_return:.4f},{self.random_return:.4f}"
+            for f, m, s in self.rows
+        ]
+        self.path.write_text("\n".join(lines) + "\n")
+
+    @staticmethod
+    def read(path: str | Path) -> list[tuple[int, float, float]]:
+        """The ``(frames, mean, std)`` rows of an existing ``eval.csv``."""
+        with open(path, newline="") as f:
+            return [
+                (int(r["env_frames"]), float(r["return_mean"]), float(r["return_std"]))
+                for r in csv.DictReader(f)
+            ]
+
+
+def save_checkpoint(path: str | Path, state: dict) -> None:
+    """Writes ``state`` (tensors, numbers, state dicts) atomically: a crash never leaves half a file."""
+    path = Path(path)
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """Reads a checkpoint written by :func:`save_checkpoint` with ``weights_only=True``."""
+    return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def make_logger(kind: str, run_dir: str | Path, name: str, *, wandb_mode: str = "offline", config: dict | None = None):
+    """TorchRL logger: ``csv`` (under ``run_dir/logs``), ``wandb`` (offline or online) or ``none``."""
+    if kind == "csv":
+        return CSVLogger(exp_name="logs", log_dir=str(run_dir))
+    if kind == "wandb":
+        from torchrl.record.loggers import WandbLogger
+
+        return WandbLogger(
+            exp_name=name,
+            save_dir=str(run_dir),
+            project="torchrl_lapal",
+            offline=wandb_mode == "offline",
+            config=config or {},
+        )
+    if kind == "none":
+        return None
+    raise ValueError(f"logger must be csv, wandb or none, got {kind!r}")
