@@ -92,14 +92,14 @@ class Config:
     cvae_beta: float = opt(1e-3, "KL weight of the CVAE")
     cvae_lr: float = opt(3e-4, "CVAE learning rate")
     disc_lr: float = opt(3e-4, "discriminator learning rate (paper: 3e-5 over 6M frames)")
-    disc_every_frames: int = opt(16, "env frames per discriminator update (paper: 256)")
+    disc_every_frames: int = opt(4, "env frames per discriminator update (paper: 256)")
     reward_form: str = opt(
         "log_d", "log_d (log D, authors' configs), gail (-log(1-D)) or airl (logit)"
     )
     gradient_penalty: float = opt(0.0, "discriminator gradient-penalty weight")
     spectral_norm: bool = opt(False, "spectral norm on the discriminator")
     eval_every_frames: int = opt(5_000, "env frames between evaluations")
-    eval_episodes: int = opt(16, "deterministic episodes per evaluation")
+    eval_episodes: int = opt(32, "deterministic episodes per evaluation")
     logger: str = opt("csv", "csv, wandb or none")
     wandb_mode: str = opt("offline", "offline or online (logger=wandb)")
     run_dir: str = opt("runs", "parent folder of run folders")

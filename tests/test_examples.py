@@ -140,3 +140,22 @@ def test_example_resumes_from_its_checkpoint(tmp_path):
 def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):
     proc = _run(tmp_path, "resume=true", "exp_name=never_ran")
     assert proc.returncode != 0 and "checkpoint.pt" in proc.stderr
+
+
+def test_example_logs_to_wandb_offline(tmp_path):
+    pytest.importorskip("wandb")
+    import os
+
+    env = {**os.environ, "WANDB_MODE": "offline", "WANDB_SILENT": "true"}
+    cmd = [
+        sys.executable,
+        str(ROOT / "examples" / "lapal_sac.py"),
+        *TINY,
+        f"run_dir={tmp_path}",
+        "exp_name=wb",
+        "logger=wandb",
+        "wandb_mode=offline",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert list((tmp_path / "wb" / "wandb").glob("offline-run-*"))

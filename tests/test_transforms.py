@@ -176,7 +176,9 @@ def test_discriminator_reward_on_env(cvae):
     disc = Discriminator(OBS, LAT, num_cells=(16,))
     env = TransformedEnv(
         ArmReachEnv(N, batch_size=[2], seed=0),
-        Compose(LatentActionTransform(cvae), DiscriminatorReward(disc, action_encoder=cvae, form="gail")),
+        Compose(
+            LatentActionTransform(cvae), DiscriminatorReward(disc, action_encoder=cvae, form="gail")
+        ),
     )
     check_env_specs(env)
     data = env.rollout(3)
