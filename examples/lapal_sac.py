@@ -11,14 +11,16 @@ Usage::
 Everything lands in ``<run_dir>/<env>__<algo>__<seed>__<time>/``: ``config.json``,
 ``eval.csv``, CSV logs (or wandb with ``logger=wandb``), ``learning_curve.png``,
 ``checkpoint.pt`` and ``summary.json``. ``exp_name=<name> resume=true`` continues a
-crashed run from its last checkpoint (networks, optimisers, frame counters and
-curve; the replay buffer is not saved and is refilled by the current policy).
+crashed run from its last checkpoint (networks, optimisers, frame counters, torch
+RNG state and curve). The replay buffer is not saved: the current policy refills
+it on new episodes, so a resumed run is not identical to an uninterrupted one.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -119,10 +121,14 @@ def main(cfg: Config) -> dict:
     name = cfg.exp_name or f"{cfg.env}__{cfg.algo}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     run = Path(cfg.run_dir) / name
     if cfg.resume and not (run / "checkpoint.pt").is_file():
-        raise FileNotFoundError(f"resume=true but there is no {run / 'checkpoint.pt'} to resume from")
+        raise FileNotFoundError(
+            f"resume=true but there is no {run / 'checkpoint.pt'} to resume from"
+        )
     ckpt = load_checkpoint(run / "checkpoint.pt") if cfg.resume else None
+    start_frames = ckpt["frames"] if ckpt is not None else 0
     run.mkdir(parents=True, exist_ok=True)
-    (run / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+    config_file = f"config.resume-{start_frames}.json" if ckpt is not None else "config.json"
+    (run / config_file).write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
     logger = make_logger(
         cfg.logger, run, name, wandb_mode=cfg.wandb_mode, config=dataclasses.asdict(cfg)
     )
@@ -156,7 +162,10 @@ def main(cfg: Config) -> dict:
 
     # ---- latent action space (LAPAL): pre-train the CVAE, then freeze it --------------
     cvae = None
-    collect_env = make_base_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, **env_kw)
+    # A resumed run draws new episodes: its collection env is seeded past the first run's.
+    collect_env = make_base_env(
+        cfg.env, num_envs=cfg.num_envs, seed=cfg.seed + start_frames, **env_kw
+    )
     eval_env = eval_base
     if cfg.algo == "lapal":
         bounds = (
@@ -213,16 +222,18 @@ def main(cfg: Config) -> dict:
         update_every_frames=cfg.disc_every_frames,
         batch_size=cfg.batch_size,
         gradient_penalty=cfg.gradient_penalty,
+        # Called once per SAC update: enough updates per call to keep up at low UTD.
+        max_updates_per_call=max(1, math.ceil(1 / (cfg.utd * cfg.disc_every_frames))),
         device=cfg.device,
     )
-    frames = 0
+    frames = start_frames
     if ckpt is not None:
         sac.load_state_dict(ckpt["sac"])
         sac_step.optimizer.load_state_dict(ckpt["sac_optimizer"])
         sac_step.num_updates = ckpt["sac_updates"]
         disc.load_state_dict(ckpt["discriminator"])
         updater.load_state_dict(ckpt["discriminator_updater"])
-        frames = ckpt["frames"]
+        torch.set_rng_state(ckpt["torch_rng"])
         curve.rows = [r for r in EvalCurve.read(run / "eval.csv") if r[0] <= frames]
         print(f"[{name}] resumed at {frames} env frames, {sac_step.num_updates} SAC updates")
     replay = TensorDictReplayBuffer(
@@ -230,14 +241,16 @@ def main(cfg: Config) -> dict:
     )
     # A resumed run refills its (unsaved) buffer with the current policy before updating.
     learning_starts = frames + cfg.init_random_frames
-    collector = Collector(
-        collect_env,
-        actor,
-        frames_per_batch=cfg.frames_per_batch,
-        total_frames=max(cfg.total_frames - frames, cfg.frames_per_batch),
-        init_random_frames=0 if ckpt is not None else cfg.init_random_frames,
-        device=cfg.device,
-    )
+    collector = None
+    if frames < cfg.total_frames:
+        collector = Collector(
+            collect_env,
+            actor,
+            frames_per_batch=cfg.frames_per_batch,
+            total_frames=cfg.total_frames - frames,
+            init_random_frames=0 if ckpt is not None else cfg.init_random_frames,
+            device=cfg.device,
+        )
 
     # ---- training loop ----------------------------------------------------------------------
     if not curve.rows:
@@ -251,7 +264,8 @@ def main(cfg: Config) -> dict:
         mininterval=1.0,
     )
     t_train, updates_at_start, update_credit = time.time(), sac_step.num_updates, 0.0
-    for data in collector:
+    losses = None
+    for data in collector if collector is not None else ():
         replay.extend(data.reshape(-1))
         frames += data.numel()
         bar.update(data.numel())
@@ -275,7 +289,7 @@ def main(cfg: Config) -> dict:
                 "train/updates_per_s": (sac_step.num_updates - updates_at_start)
                 / (time.time() - t_train),
             }
-            if frames >= learning_starts:
+            if losses is not None:
                 metrics.update({f"sac/{k}": float(v) for k, v in losses.items()})
             if updater.last_metrics is not None:
                 metrics.update(
@@ -292,11 +306,13 @@ def main(cfg: Config) -> dict:
                     "sac_updates": sac_step.num_updates,
                     "discriminator": disc.state_dict(),
                     "discriminator_updater": updater.state_dict(),
+                    "torch_rng": torch.get_rng_state(),
                     **({"cvae": cvae.state_dict()} if cvae is not None else {}),
                 },
             )
     bar.close()
-    collector.shutdown()
+    if collector is not None:
+        collector.shutdown()
 
     # ---- summary ----------------------------------------------------------------------------
     final = curve.rows[-1][1]

@@ -136,7 +136,10 @@ def test_save_refuses_corrupt_data(tmp_path, arm_demos):
         save_demonstrations(bad, tmp_path / "x")
 
 
-def test_no_pickle_in_the_files(saved):
-    for f in saved.rglob("*"):
-        if f.is_file():
-            assert not f.read_bytes().startswith(b"\\x80"), f"{f} looks like a pickle"
+def test_files_are_raw_tensors_and_json_only(saved):
+    """No pickle anywhere: every file is a raw ``.memmap`` tensor or JSON."""
+    files = [f for f in saved.rglob("*") if f.is_file()]
+    assert any(f.suffix == ".memmap" for f in files)
+    for f in files:
+        if f.suffix != ".memmap":
+            json.loads(f.read_text())  # raises on anything that is not JSON

@@ -118,11 +118,15 @@ def test_replay_buffer_encodes_expert_and_agent_alike_inside_support(cvae):
     torch.testing.assert_close(rb_agent[:]["latent_action"], rb_expert[:]["latent_action"])
     z = rb_agent.sample()["latent_action"]
     assert z.abs().max() < cvae.latent_bound
-    assert rb_agent[:]["next", "env_action"].equal(act)  # extend stored data untouched
+    # Neither extend (inverse path) nor sampling or indexing (forward path) touched storage.
+    stored = rb_agent.storage.get(slice(None))
+    assert "latent_action" not in stored.keys() and stored["next", "env_action"].equal(act)  # noqa: SIM118
 
 
 def test_discriminator_reward_uses_current_discriminator_at_sample_time():
-    disc = Discriminator(OBS, N, num_cells=(16,))
+    disc = Discriminator(
+        OBS, N, num_cells=(16,), logit_clip=None
+    )  # a bias shift moves logits exactly
     data = TensorDict(
         {
             "observation": torch.randn(32, OBS),
@@ -152,9 +156,12 @@ def test_discriminator_reward_uses_current_discriminator_at_sample_time():
     torch.testing.assert_close(
         second["next", "reward"], disc(second["observation"], second["action"]) + 1.0
     )
-    assert (
-        rb.storage.get(slice(None))["next", "reward"].eq(7.0).all()
-    )  # storage keeps the env reward
+    assert rb[:]["next", "reward"].shape == (
+        32,
+        1,
+    )  # indexing returns storage views: still untouched
+    stored = rb.storage.get(slice(None))
+    assert stored["next", "reward"].eq(7.0).all() and "env_reward" not in stored["next"].keys()  # noqa: SIM118
 
 
 def test_discriminator_reward_relabelling_twice_keeps_env_reward():
@@ -168,8 +175,9 @@ def test_discriminator_reward_relabelling_twice_keeps_env_reward():
         },
         batch_size=[4],
     )
-    t(t(td))
-    assert td["next", "env_reward"].eq(3.0).all()
+    out = t(t(td))
+    assert out["next", "env_reward"].eq(3.0).all()
+    assert "env_reward" not in td["next"].keys()  # noqa: SIM118 - the input is left as it was
 
 
 def test_discriminator_reward_on_env(cvae):

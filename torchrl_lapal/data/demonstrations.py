@@ -50,8 +50,8 @@ def collect_demonstrations(
 
     ``env`` may be batched (``batch_size=[B]``): ``ceil(num_episodes / B)`` rollouts
     of up to ``max_steps`` steps are run and exactly ``num_episodes`` episodes kept.
-    Each rollout stops at the first done of each sub-env (``break_when_any_done``
-    is off, steps after a sub-env's first done are dropped).
+    Each rollout stops once every sub-env is done; steps after a sub-env's
+    first done are dropped.
 
     Args:
         env (EnvBase): the env, batched or not.
@@ -81,7 +81,7 @@ def collect_demonstrations(
     episodes: list[TensorDictBase] = []
     with torch.no_grad(), set_exploration_type(exploration_type):
         for _ in range(math.ceil(num_episodes / n_par)):
-            data = env.rollout(max_steps, policy, break_when_any_done=False, auto_reset=True)
+            data = env.rollout(max_steps, policy, break_when_all_done=True, auto_reset=True)
             data = data.reshape(-1, data.shape[-1]) if data.ndim > 1 else data.unsqueeze(0)
             done = data["next", "done"].squeeze(-1)
             for i in range(data.shape[0]):

@@ -21,6 +21,7 @@ action space, which is exactly the structure a latent action model should find.
 from __future__ import annotations
 
 import math
+import secrets
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -150,7 +151,8 @@ class ArmReachEnv(EnvBase):
         self._set_seed(seed)
 
     def _set_seed(self, seed: int | None) -> None:
-        self.rng.manual_seed(int(seed) if seed is not None else torch.seed() % (2**63))
+        # secrets, not torch.seed(): the latter would re-seed torch's global generator.
+        self.rng.manual_seed(int(seed) if seed is not None else secrets.randbits(63))
 
     def _observation(self) -> torch.Tensor:
         ee, _ = arm_kinematics(self._q, self.link_lengths)

@@ -30,8 +30,8 @@ class LatentActionTransform(Transform):
     ``observation_key`` in its outermost transformed form (train the CVAE on the
     observations the env emits). The env exposes the latent spec
     ``Bounded(-b, b, latent_dim)`` as its action spec. Because TorchRL passes a
-    copy to the base env, the decoded action is also written to
-    ``("next", env_action_key)``: in collected data, ``td["next", "env_action"]``
+    copy to the base env, the action the base env stepped with is also written
+    to ``("next", env_action_key)``: in collected data, ``td["next", "env_action"]``
     is the env action applied at that step (the root ``"env_action"`` entry,
     filled by ``step_mdp``, holds the previous step's action and zeros after a
     reset).
@@ -108,10 +108,11 @@ class LatentActionTransform(Transform):
         self.action_key = action_key
         self.env_action_key = env_action_key
         self.decode = decode
-        self._last_env_action: torch.Tensor | None = None
 
     # ---- replay-buffer (forward) path -------------------------------------------------
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        # A shallow copy: a replay buffer may hand out views of its storage.
+        tensordict = tensordict.copy()
         obs_key, act_key = self.encode_keys
         with torch.no_grad():
             latent = self.cvae.encode(tensordict.get(obs_key), tensordict.get(act_key))
@@ -130,14 +131,13 @@ class LatentActionTransform(Transform):
             )
         with torch.no_grad():
             env_action = self.cvae.decode(tensordict.get(self.observation_key), latent)
-        self._last_env_action = env_action
         tensordict.set(self.action_key, env_action)
         return tensordict
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        if self.decode and self._last_env_action is not None:
-            next_tensordict.set(self.env_action_key, self._last_env_action)
-            self._last_env_action = None
+        # ``tensordict`` is the post-inverse copy the base env stepped with.
+        if self.decode:
+            next_tensordict.set(self.env_action_key, tensordict.get(self.action_key))
         return next_tensordict
 
     def _reset(
@@ -275,6 +275,8 @@ class DiscriminatorReward(Transform):
         return dest
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        # A shallow copy (nested levels included): a replay buffer may hand out views of its storage.
+        tensordict = tensordict.copy()
         return self._relabel(tensordict, tensordict, self.reward_key, self.env_reward_key)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:

@@ -28,8 +28,11 @@ class Discriminator(nn.Module):
         activation_class (type, optional): hidden activation. Defaults to ``nn.Tanh`` (paper).
         spectral_norm (bool, optional): wrap every linear layer in spectral normalisation.
             Defaults to ``False``.
-        logit_clip (float, optional): logits are clamped to ``[-logit_clip, logit_clip]``
-            (the authors use 10); ``None`` disables it. Defaults to ``10.0``.
+        logit_clip (float, optional): logits are soft-clipped to ``(-logit_clip, logit_clip)``
+            with ``c * tanh(x / c)``. The authors clamp hard at 10, which zeroes the
+            gradient of every sample past the bound (a confidently wrong logit can
+            never be pushed back); the soft clip keeps it. ``None`` disables it.
+            Defaults to ``10.0``.
 
     Examples:
         >>> import torch
@@ -70,7 +73,7 @@ class Discriminator(nn.Module):
         dtype = next(self.parameters()).dtype
         logits = self.net(torch.cat([observation.to(dtype), action.to(dtype)], -1))
         if self.logit_clip is not None:
-            logits = logits.clamp(-self.logit_clip, self.logit_clip)
+            logits = self.logit_clip * torch.tanh(logits / self.logit_clip)
         return logits
 
     def as_module(

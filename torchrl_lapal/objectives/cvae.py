@@ -1,4 +1,4 @@
-"""CVAE loss for the action encoder-decoder (paper eq. 4)."""
+"""CVAE loss for the action encoder-decoder (paper eq. 3, ``eq:cvae_loss``)."""
 
 from __future__ import annotations
 

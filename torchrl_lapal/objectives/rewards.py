@@ -4,7 +4,7 @@ With :math:`x` the discriminator logit and :math:`D = \sigma(x)` the probability
 that a pair comes from the expert:
 
 * ``"gail"``: :math:`r = -\log(1 - D) = \operatorname{softplus}(x) \ge 0`
-  (the paper's reward, Sections 4-5).
+  (the paper's reward, Sections 5-6).
 * ``"log_d"`` (alias ``"softplus"``): :math:`r = \log D = -\operatorname{softplus}(-x) \le 0`
   (the authors' configs: ``-softplus(logit)`` with expert label 0).
 * ``"airl"``: :math:`r = \log D - \log(1 - D) = x`.

@@ -20,13 +20,15 @@ class AdversarialRewardUpdater:
     """Updates the discriminator on a frame schedule and relabels agent batches.
 
     Call it on every sampled agent batch with the number of env frames collected
-    so far: over a run it performs ``floor(frames / update_every_frames)``
-    discriminator updates, each on the agent batch and a fresh expert batch, at
-    most ``max_updates_per_call`` per call (a backlog, such as the one built up
+    so far: it aims at ``floor(frames / update_every_frames)`` discriminator
+    updates in total, each on the agent batch and a fresh expert batch, running
+    at most ``max_updates_per_call`` per call (a backlog, such as the one built up
     during random warm-up frames, drains over the following batches instead of
-    fitting one batch many times); then it writes the current discriminator's
-    reward into the batch with ``reward_transform``. The paper's default is one
-    update per 256 env steps.
+    fitting one batch many times). It keeps up only if it is called at least
+    once per ``update_every_frames * max_updates_per_call`` frames; raise
+    ``max_updates_per_call`` for lower update-to-data ratios. Then it writes the
+    current discriminator's reward into the batch with ``reward_transform``.
+    The authors' code updates once per 256 env steps.
 
     Args:
         loss (DiscriminatorLoss): the discriminator objective (its keys
@@ -39,7 +41,7 @@ class AdversarialRewardUpdater:
 
     Keyword Args:
         update_every_frames (int, optional): env frames per discriminator update.
-            Defaults to ``256``.
+            Defaults to ``256`` (the authors' code).
         agent_observation_key (NestedKey, optional): Defaults to ``"observation"``.
         agent_action_key (NestedKey, optional): env action of agent transitions
             (``("next", "env_action")`` behind a :class:`~torchrl_lapal.LatentActionTransform`).
@@ -113,7 +115,9 @@ class AdversarialRewardUpdater:
             },
             batch_size=[n],
         )
-        self.loss.train()
+        self.loss.discriminator.train()
+        if self.loss.train_encoder and self.loss.action_encoder is not None:
+            self.loss.action_encoder.train()
         out = self.loss(data)
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
         self.optimizer.zero_grad(set_to_none=True)
@@ -159,10 +163,33 @@ class DiscriminatorHook(TrainerHookBase):
     Args:
         updater (AdversarialRewardUpdater): the schedule and relabelling.
 
+    See ``tests/test_trainer_hook.py`` for a complete ``SACTrainer`` set-up.
+
     Examples:
-        >>> hook = DiscriminatorHook.__new__(DiscriminatorHook)
-        >>> isinstance(hook, TrainerHookBase)
-        True
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> from torchrl_lapal import Discriminator, DiscriminatorLoss, DiscriminatorReward
+        >>> disc = Discriminator(3, 2, num_cells=(8,))
+        >>> expert = TensorDictReplayBuffer(storage=LazyTensorStorage(16), batch_size=4)
+        >>> _ = expert.extend(TensorDict(observation=torch.randn(16, 3), action=torch.rand(16, 2),
+        ...                              batch_size=[16]))
+        >>> hook = DiscriminatorHook(AdversarialRewardUpdater(
+        ...     DiscriminatorLoss(disc), torch.optim.Adam(disc.parameters()), expert,
+        ...     DiscriminatorReward(disc), update_every_frames=2))
+        >>> class FakeTrainer:  # stands in for torchrl.trainers.Trainer
+        ...     collected_frames = 2
+        ...     ops = []
+        ...     def register_op(self, dest, op): self.ops.append(dest)
+        ...     def register_module(self, name, module): pass
+        >>> trainer = FakeTrainer()
+        >>> hook.register(trainer)
+        >>> trainer.ops
+        ['process_optim_batch']
+        >>> batch = hook(TensorDict({"observation": torch.randn(4, 3), "action": torch.rand(4, 2),
+        ...                          ("next", "reward"): torch.zeros(4, 1)}, batch_size=[4]))
+        >>> hook.updater.num_updates, "env_reward" in batch["next"].keys()
+        (1, True)
     """
 
     def __init__(self, updater: AdversarialRewardUpdater) -> None:

@@ -131,7 +131,7 @@ def evaluate_policy(
     returns: list[torch.Tensor] = []
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         while len(returns) < num_episodes:
-            data = env.rollout(max_steps, policy, break_when_any_done=False, auto_reset=True)
+            data = env.rollout(max_steps, policy, break_when_all_done=True, auto_reset=True)
             data = data.reshape(-1, data.shape[-1]) if data.ndim > 1 else data.unsqueeze(0)
             done = data["next", "done"].squeeze(-1)
             # Mask out everything after each sub-env's first done.
@@ -199,6 +199,7 @@ def make_adversarial_updater(
     update_every_frames: int = 256,
     batch_size: int = 256,
     gradient_penalty: float = 0.0,
+    max_updates_per_call: int = 1,
     device: str | torch.device = "cpu",
 ) -> AdversarialRewardUpdater:
     """Wires the discriminator side of LAPAL (``cvae`` given) or GAIL (``cvae=None``).
@@ -238,6 +239,7 @@ def make_adversarial_updater(
         reward,
         update_every_frames=update_every_frames,
         agent_action_key=("next", "env_action") if cvae is not None else "action",
+        max_updates_per_call=max_updates_per_call,
     )
 
 
@@ -297,7 +299,14 @@ def load_checkpoint(path: str | Path) -> dict:
     return torch.load(path, map_location="cpu", weights_only=True)
 
 
-def make_logger(kind: str, run_dir: str | Path, name: str, *, wandb_mode: str = "offline", config: dict | None = None):
+def make_logger(
+    kind: str,
+    run_dir: str | Path,
+    name: str,
+    *,
+    wandb_mode: str = "offline",
+    config: dict | None = None,
+):
     """TorchRL logger: ``csv`` (under ``run_dir/logs``), ``wandb`` (offline or online) or ``none``."""
     if kind == "csv":
         return CSVLogger(exp_name="logs", log_dir=str(run_dir))
