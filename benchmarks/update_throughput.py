@@ -156,7 +156,7 @@ def main() -> None:
         ],
         "",
         f"Command: `python benchmarks/update_throughput.py --joints {args.joints} --repeats {args.repeats} "
-        f"--updates {args.updates} --threads {args.threads}`",
+        f"--updates {args.updates} --threads {args.threads} --disc-every {' '.join(map(str, args.disc_every))}`",
     ]
     (args.out / "table.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -27,7 +27,7 @@ def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, *, title: str
     cols = read_eval_csv(eval_csv)
     x, m, s = cols["env_frames"], cols["return_mean"], cols["return_std"]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
-    ax.plot(x, m, marker="o", label="policy (deterministic)")
+    ax.plot(x, m, marker="o", label="policy (deterministic; mean ± std over episodes)")
     ax.fill_between(x, [a - b for a, b in zip(m, s)], [a + b for a, b in zip(m, s)], alpha=0.25)
     ax.axhline(cols["expert_return"][0], color="k", ls="--", label="expert")
     ax.axhline(cols["random_return"][0], color="gray", ls=":", label="random")
