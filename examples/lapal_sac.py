@@ -34,7 +34,12 @@ from torchrl.objectives import SACLoss
 from tqdm.auto import tqdm
 
 from torchrl_lapal import ActionCVAE, Discriminator, LatentActionTransform
-from torchrl_lapal.data import collect_demonstrations, episode_returns
+from torchrl_lapal.data import (
+    collect_demonstrations,
+    episode_returns,
+    load_demonstrations,
+    save_demonstrations,
+)
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.trainers import (
     EvalCurve,
@@ -72,6 +77,9 @@ class Config:
     device: str = opt("cpu", "torch device of networks, buffers and envs")
     threads: int = opt(2, "torch CPU threads")
     num_demos: int = opt(64, "expert episodes")
+    demos_path: str | None = opt(
+        None, "demonstrations folder, loaded if it exists, else written (default <run>/demos)"
+    )
     demo_noise: float = opt(
         0.03, "ArmReach demonstrator's task-space noise (fraction of reach per step)"
     )
@@ -144,8 +152,26 @@ def main(cfg: Config) -> dict:
         cfg.env, num_envs=cfg.num_demos if batched else 1, seed=cfg.seed + 1000, **env_kw
     )
     expert = make_expert_policy(cfg.env, demo_env, cfg.expert_path, noise_std=cfg.demo_noise)
-    demos = collect_demonstrations(demo_env, expert, cfg.num_demos, max_steps=cfg.max_episode_steps)
-    obs_dim, action_spec = demos["observation"].shape[-1], demo_env.action_spec
+    action_spec = demo_env.action_spec
+    demos_dir = Path(cfg.demos_path) if cfg.demos_path else run / "demos"
+    if (demos_dir / "demonstrations.json").is_file():  # cached: validated on load
+        demos = load_demonstrations(demos_dir, action_dim=action_spec.shape[-1])
+    else:
+        demos = collect_demonstrations(
+            demo_env, expert, cfg.num_demos, max_steps=cfg.max_episode_steps
+        )
+        save_demonstrations(
+            demos,
+            demos_dir,
+            metadata={
+                "env": cfg.env,
+                "seed": cfg.seed + 1000,
+                "expert": cfg.expert_path or "ArmReachExpert",
+                "demo_noise": cfg.demo_noise,
+                "mean_return": float(episode_returns(demos).mean()),
+            },
+        )
+    obs_dim = demos["observation"].shape[-1]
     eval_base = make_base_env(
         cfg.env, num_envs=cfg.eval_episodes if batched else 1, seed=cfg.seed + 2000, **env_kw
     )

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from torchrl_lapal.data import load_demonstrations
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY = [
     "env=ArmReach-4",
@@ -63,6 +65,7 @@ def test_example_runs_and_writes_its_outputs(tmp_path, algo):
     assert (run / "learning_curve.png").stat().st_size > 1000
     assert (run / "checkpoint.pt").is_file()
     assert any((run / "logs").rglob("*.csv"))
+    assert load_demonstrations(run / "demos").batch_size[0] == 8 * 50  # cached demos, valid
 
 
 def test_example_rejects_unknown_options(tmp_path):
@@ -186,3 +189,16 @@ def test_lapal_learns_arm_reach(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((tmp_path / "learn" / "summary.json").read_text())
     assert summary["best_normalized_return"] > 0.6, summary
+
+
+def test_example_reuses_cached_demos_and_rejects_corrupt_ones(tmp_path):
+    first = _run(tmp_path, "algo=gail", "total_frames=256", "exp_name=a")
+    assert first.returncode == 0, first.stderr[-3000:]
+    demos = tmp_path / "a" / "demos"
+    second = _run(tmp_path, "algo=gail", "total_frames=256", "exp_name=b", f"demos_path={demos}")
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert not (tmp_path / "b" / "demos").exists()
+    target = next(demos.rglob("observation.memmap"))
+    target.write_bytes(target.read_bytes()[:64])
+    third = _run(tmp_path, "algo=gail", "total_frames=256", "exp_name=c", f"demos_path={demos}")
+    assert third.returncode != 0 and "DemonstrationError" in third.stderr
