@@ -176,11 +176,14 @@ def main(cfg: Config) -> dict:
         cfg.env, num_envs=cfg.eval_episodes if batched else 1, seed=cfg.seed + 2000, **env_kw
     )
     eval_kw = {"num_episodes": cfg.eval_episodes, "max_steps": cfg.max_episode_steps}
-    curve = EvalCurve(
-        run / "eval.csv",
-        expert_return=evaluate_policy(eval_base, expert, **eval_kw)[0],
-        random_return=evaluate_policy(eval_base, random_policy(eval_base), **eval_kw)[0],
-    )
+    if ckpt is not None:  # the first run's references, so resumed rows stay comparable
+        references = ckpt["expert_return"], ckpt["random_return"]
+    else:
+        references = (
+            evaluate_policy(eval_base, expert, **eval_kw)[0],
+            evaluate_policy(eval_base, random_policy(eval_base), **eval_kw)[0],
+        )
+    curve = EvalCurve(run / "eval.csv", expert_return=references[0], random_return=references[1])
     print(
         f"[{name}] expert return {curve.expert_return:.2f} (demos {float(episode_returns(demos).mean()):.2f}), "
         f"random {curve.random_return:.2f}"
@@ -333,6 +336,8 @@ def main(cfg: Config) -> dict:
                     "discriminator": disc.state_dict(),
                     "discriminator_updater": updater.state_dict(),
                     "torch_rng": torch.get_rng_state(),
+                    "expert_return": curve.expert_return,
+                    "random_return": curve.random_return,
                     **({"cvae": cvae.state_dict()} if cvae is not None else {}),
                 },
             )

@@ -3,13 +3,14 @@
 The arm has ``N`` revolute joints in the plane, links of lengths ``l_i`` (summing
 to ``1`` by default) and its base at the origin. Actions are joint velocities in
 ``[-1, 1]^N``, integrated as ``q <- q + dt * max_joint_speed * a``. Each episode
-draws random joint angles and a random goal at a radius in ``[0.2, 0.9]`` of the
-arm's reach; it lasts ``horizon`` steps (truncation only, no termination).
+starts at a home pose (every joint bent by ``pi / N``) plus ``U(-init_range,
+init_range)`` noise and draws a goal at a radius in ``[0.2, 0.9]`` of the arm's
+reach; it lasts ``horizon`` steps (truncation only, no termination).
 
 Reward, per step: ``r = -||goal - ee(q)||_2 / reach`` (distance of the end
-effector to the goal, in units of the arm's reach). A random uniform policy gets
-about ``-28`` over 50 steps at N = 10; the expert about ``-5`` (see
-:func:`reference_returns` and the README for measured values).
+effector to the goal, in units of the arm's reach). Over 50 steps at N = 10 a
+uniform random policy gets about ``-36``, the deterministic expert about
+``-3.8`` (the README lists measured values for N = 2, 10, 30).
 
 The expert, :class:`ArmReachExpert`, is damped least-squares inverse kinematics:
 ``a = J^T (J J^T + lambda^2 I)^{-1} dx`` for a desired end-effector step ``dx``
