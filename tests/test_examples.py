@@ -30,16 +30,15 @@ TINY = [
 ]
 
 
-def _run(tmp_path, *args):
-    cmd = [
-        sys.executable,
-        str(ROOT / "examples" / "lapal_sac.py"),
-        *TINY,
-        f"run_dir={tmp_path}",
-        "exp_name=run",
-        *args,
-    ]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+def _script(*args, timeout=300, env=None):
+    """Runs ``examples/lapal_sac.py`` with ``key=value`` arguments."""
+    cmd = [sys.executable, str(ROOT / "examples" / "lapal_sac.py"), *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env)
+
+
+def _run(tmp_path, *args, env=None):
+    """The tiny ArmReach budget in ``<tmp_path>/run`` (later arguments override)."""
+    return _script(*TINY, f"run_dir={tmp_path}", "exp_name=run", *args, env=env)
 
 
 @pytest.mark.parametrize("algo", ["lapal", "gail"])
@@ -74,12 +73,7 @@ def test_example_rejects_unknown_options(tmp_path):
 
 
 def test_example_help_lists_options():
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "lapal_sac.py"), "--help"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = _script("--help", timeout=120)
     assert proc.returncode == 0 and "latent_dim=4" in proc.stdout
 
 
@@ -99,9 +93,7 @@ def test_example_runs_on_a_mujoco_env_given_an_expert_file(tmp_path):
         num_cells=(32, 32),
         metadata={"env": "HalfCheetah-v5"},
     )
-    cmd = [
-        sys.executable,
-        str(ROOT / "examples" / "lapal_sac.py"),
+    proc = _script(
         "env=HalfCheetah-v5",
         f"expert_path={tmp_path / 'expert'}",
         "num_demos=2",
@@ -120,8 +112,7 @@ def test_example_runs_on_a_mujoco_env_given_an_expert_file(tmp_path):
         "progress=false",
         f"run_dir={tmp_path}",
         "exp_name=cheetah",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((tmp_path / "cheetah" / "summary.json").read_text())
     assert summary["env"] == "HalfCheetah-v5" and summary["env_frames"] >= 256
@@ -155,16 +146,7 @@ def test_example_logs_to_wandb_offline(tmp_path):
     import os
 
     env = {**os.environ, "WANDB_MODE": "offline", "WANDB_SILENT": "true"}
-    cmd = [
-        sys.executable,
-        str(ROOT / "examples" / "lapal_sac.py"),
-        *TINY,
-        f"run_dir={tmp_path}",
-        "exp_name=wb",
-        "logger=wandb",
-        "wandb_mode=offline",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
+    proc = _run(tmp_path, "exp_name=wb", "logger=wandb", "wandb_mode=offline", env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert list((tmp_path / "wb" / "wandb").glob("offline-run-*"))
 
@@ -176,16 +158,14 @@ def test_lapal_learns_arm_reach(tmp_path):
     Pilot runs reached 0.75-0.78 normalized return after 5k frames; the bound leaves room
     for seed noise while a broken pipeline (about 0.1-0.4: untrained or random policy) fails.
     """
-    cmd = [
-        sys.executable,
-        str(ROOT / "examples" / "lapal_sac.py"),
+    proc = _script(
         "total_frames=8000",
         "eval_every_frames=4000",
         "progress=false",
         f"run_dir={tmp_path}",
         "exp_name=learn",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1200, cwd=ROOT)
+        timeout=1200,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((tmp_path / "learn" / "summary.json").read_text())
     assert summary["best_normalized_return"] > 0.6, summary
