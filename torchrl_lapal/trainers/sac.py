@@ -1,27 +1,61 @@
-"""One SAC optimisation step over TorchRL's ``SACLoss``, shared by the example and benchmarks."""
+"""One SAC optimisation step (losses, gradients, Adam, target update, relabelling), eager or compiled."""
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Callable, Mapping
+from typing import Any
+
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
+from torch import Tensor
 from torchrl.objectives import SACLoss, SoftUpdate
 
+from torchrl_lapal.objectives.sac import FastSACLoss
+
 __all__ = ["SACUpdater"]
+
+_LOSS_NAMES = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
+RewardFn = Callable[[Tensor, Tensor], Tensor]
 
 
 class SACUpdater:
     """Actor, critic and temperature step on one batch, then the target soft update.
 
-    The three SAC losses are summed under one Adam optimiser: ``SACLoss`` detaches
-    the critic inside the actor loss and the log-probability inside the alpha
-    loss, so each term's gradient reaches only its own parameters.
+    Works with TorchRL's :class:`~torchrl.objectives.SACLoss` (eager, the reference
+    path) and with :class:`~torchrl_lapal.objectives.FastSACLoss`, where it can run
+    the whole update as one ``torch.compile``\\d function: reward relabelling,
+    ``torch.func.grad_and_value`` of the SAC losses, Adam on every parameter group
+    and the target-critic lerp. Adam's state lives in a regular
+    ``torch.optim.Adam`` (:attr:`optimizer`) on every path, so ``state_dict`` and
+    checkpoints are the same whether or not the step is compiled; the compiled
+    step applies ``torch.optim.Adam``'s update rule to that state itself.
+
+    Each SAC loss term's gradient reaches only its own parameters (the critic is
+    detached inside the actor loss, the log-probability inside the alpha loss), so
+    the three terms share one backward pass; each parameter group has its own
+    learning rate.
 
     Args:
         loss (SACLoss): the loss module (its value estimator already made).
 
     Keyword Args:
-        lr (float, optional): Adam learning rate. Defaults to ``3e-4``.
+        lr (float or mapping, optional): Adam learning rate, or a mapping with
+            ``"actor"``, ``"critic"`` and ``"alpha"`` rates. Defaults to ``3e-4``.
         tau (float, optional): target soft-update rate. Defaults to ``0.005``.
+        compile (bool or str, optional): ``True`` compiles the whole step (needs a
+            :class:`FastSACLoss`), ``False`` runs eagerly, ``"auto"`` compiles when
+            the loss is a :class:`FastSACLoss` and falls back to eager, with a
+            warning, if compilation fails. Defaults to ``False``.
+        compile_mode (str, optional): ``torch.compile`` mode (for example
+            ``"reduce-overhead"`` for CUDA graphs on a GPU). Defaults to ``None``.
+        reward_fn (callable, optional): ``(observation, action) -> reward`` that
+            replaces the batch's ``("next", reward)`` before the losses (for example
+            :meth:`~torchrl_lapal.DiscriminatorReward.reward`); evaluated without
+            gradient inside the compiled step. Defaults to ``None`` (use the batch's reward).
+        reward_keys (tuple of NestedKey, optional): batch keys of the observation
+            and action given to ``reward_fn``. Defaults to ``("observation", "action")``.
 
     Examples:
         >>> import torch
@@ -40,18 +74,199 @@ class SACUpdater:
         ['loss_actor', 'loss_alpha', 'loss_qvalue']
     """
 
-    def __init__(self, loss: SACLoss, *, lr: float = 3e-4, tau: float = 0.005) -> None:
+    def __init__(
+        self,
+        loss: SACLoss,
+        *,
+        lr: float | Mapping[str, float] = 3e-4,
+        tau: float = 0.005,
+        compile: bool | str = False,
+        compile_mode: str | None = None,
+        reward_fn: RewardFn | None = None,
+        reward_keys: tuple[NestedKey, NestedKey] = ("observation", "action"),
+    ) -> None:
+        if compile not in (True, False, "auto"):
+            raise ValueError(f"compile must be True, False or 'auto', got {compile!r}")
+        fast = isinstance(loss, FastSACLoss)
+        if compile is True and not fast:
+            raise ValueError(
+                "compile=True needs a FastSACLoss (torchrl's SACLoss runs eagerly); "
+                "pass compile='auto' to fall back to eager"
+            )
         self.loss = loss
-        self.optimizer = torch.optim.Adam(loss.parameters(), lr=lr)
+        self.tau = tau
+        self.reward_fn = reward_fn
+        self.reward_keys = reward_keys
+        self.optimizer = torch.optim.Adam(self._param_groups(loss, lr))
         self.target_updater = SoftUpdate(loss, tau=tau)
         self.num_updates = 0
+        self.compiled = bool(compile) and fast
+        self._strict_compile = compile is True
+        self._compile_mode = compile_mode
+        self._compiled_step: Any = None
+        if self.compiled:
+            self._gamma = loss.discount()
+            self._init_adam_state()
 
-    def __call__(self, batch: TensorDictBase) -> TensorDictBase:
-        losses = self.loss(batch)
+    @staticmethod
+    def _param_groups(loss: SACLoss, lr: float | Mapping[str, float]) -> list[dict]:
+        if isinstance(loss, FastSACLoss):
+            groups = loss.parameter_groups()
+        else:
+            groups = {"all": list(loss.parameters())}
+        if isinstance(lr, Mapping):
+            unknown = set(lr) - {"actor", "critic", "alpha"}
+            if unknown or not isinstance(loss, FastSACLoss):
+                raise ValueError(
+                    "per-group learning rates need a FastSACLoss and the keys "
+                    f"'actor', 'critic', 'alpha'; got {sorted(lr)}"
+                )
+            return [{"params": p, "lr": float(lr.get(name, 3e-4)), "name": name} for name, p in groups.items()]
+        return [{"params": p, "lr": float(lr), "name": name} for name, p in groups.items()]
+
+    # ---- eager path -------------------------------------------------------------------------
+    def _relabel(self, batch: TensorDictBase) -> TensorDictBase:
+        if self.reward_fn is None:
+            return batch
+        obs, act = (batch.get(k) for k in self.reward_keys)
+        with torch.no_grad():
+            reward = self.reward_fn(obs, act)
+        batch.set(("next", self.loss.tensor_keys.reward), reward.reshape(*batch.shape, 1))
+        return batch
+
+    def _eager_step(self, batch: TensorDictBase) -> TensorDictBase:
+        losses = self.loss(self._relabel(batch))
         total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
         self.optimizer.step()
         self.target_updater.step()
-        self.num_updates += 1
         return losses.detach()
+
+    # ---- compiled path ------------------------------------------------------------------------
+    def _init_adam_state(self) -> None:
+        """Creates ``torch.optim.Adam``'s per-parameter state eagerly (it is lazy otherwise)."""
+        for group in self.optimizer.param_groups:
+            if group["amsgrad"] or group["maximize"] or group["weight_decay"]:
+                raise ValueError("the compiled step implements plain Adam only")
+            for p in group["params"]:
+                state = self.optimizer.state[p]
+                if not state:
+                    state["step"] = torch.tensor(0.0)
+                    state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+                    state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+
+    def _functional_step(
+        self,
+        params: list[list[Tensor]],
+        exp_avg: list[list[Tensor]],
+        exp_avg_sq: list[list[Tensor]],
+        steps: list[list[Tensor]],
+        hyper: list[tuple[float, float, float, float]],
+        targets: list[Tensor],
+        tensors: tuple[Tensor, ...],
+        reward_inputs: tuple[Tensor, Tensor] | None,
+        next_noise: Tensor,
+        noise: Tensor,
+    ) -> Tensor:
+        loss: FastSACLoss = self.loss  # type: ignore[assignment]
+        obs, action, reward, next_obs, terminated = tensors
+        if reward_inputs is not None and self.reward_fn is not None:
+            with torch.no_grad():
+                reward = self.reward_fn(*reward_inputs)
+        names = [g["name"] for g in self.optimizer.param_groups]
+
+        def objective(flat: dict[str, list[Tensor]]):
+            out = loss.functional_losses(
+                flat["actor"],
+                flat["critic"],
+                targets,
+                flat["alpha"][0] if "alpha" in flat else loss.log_alpha,
+                obs,
+                action,
+                reward,
+                next_obs,
+                terminated,
+                next_noise,
+                noise,
+                gamma=self._gamma,
+            )
+            return out[0] + out[1] + out[2], torch.stack([o.detach() for o in out])
+
+        grads, (_, metrics) = torch.func.grad_and_value(objective, has_aux=True)(
+            dict(zip(names, params, strict=True))
+        )
+        with torch.no_grad():
+            for name, ps, ms, vs, ss, (lr, beta1, beta2, eps) in zip(
+                names, params, exp_avg, exp_avg_sq, steps, hyper, strict=True
+            ):
+                for p, g, m, v, s in zip(ps, grads[name], ms, vs, ss, strict=True):
+                    # torch.optim.Adam's single-tensor update, term for term
+                    s.add_(1)
+                    m.lerp_(g, 1 - beta1)
+                    v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
+                    bias1 = 1 - beta1**s
+                    bias2_sqrt = (1 - beta2**s).sqrt()
+                    p.sub_(m / (v.sqrt() / bias2_sqrt).add_(eps) * (lr / bias1))
+            critic = params[names.index("critic")]
+            torch._foreach_lerp_(targets, critic, self.tau)
+        return metrics
+
+    def _compiled(self, batch: TensorDictBase) -> TensorDictBase:
+        loss: FastSACLoss = self.loss  # type: ignore[assignment]
+        groups = self.optimizer.param_groups
+        state = self.optimizer.state
+        params = [list(g["params"]) for g in groups]
+        exp_avg = [[state[p]["exp_avg"] for p in g["params"]] for g in groups]
+        exp_avg_sq = [[state[p]["exp_avg_sq"] for p in g["params"]] for g in groups]
+        steps = [[state[p]["step"] for p in g["params"]] for g in groups]
+        hyper = [(g["lr"], *g["betas"], g["eps"]) for g in groups]
+        tensors = loss.batch_tensors(batch)
+        reward_inputs = None
+        if self.reward_fn is not None:
+            reward_inputs = tuple(batch.get(k) for k in self.reward_keys)
+        obs = tensors[0]
+        shape = (*obs.shape[:-1], loss._action_dim)
+        next_noise = torch.randn(shape, device=obs.device, dtype=obs.dtype)
+        noise = torch.randn(shape, device=obs.device, dtype=obs.dtype)
+        args = (
+            params,
+            exp_avg,
+            exp_avg_sq,
+            steps,
+            hyper,
+            loss.target_parameters(),
+            tensors,
+            reward_inputs,
+            next_noise,
+            noise,
+        )
+        if self._compiled_step is None:
+            self._compiled_step = torch.compile(self._functional_step, mode=self._compile_mode)
+        try:
+            metrics = self._compiled_step(*args)
+        except Exception as err:  # noqa: BLE001 - any compiler failure falls back to eager
+            if self._strict_compile or self.num_updates > 0:
+                raise
+            warnings.warn(
+                f"torch.compile failed ({type(err).__name__}: {err}); running SAC eagerly",
+                stacklevel=3,
+            )
+            self.compiled = False
+            return self._eager_step(batch)
+        return TensorDict(dict(zip(_LOSS_NAMES, metrics.unbind(0), strict=True)), batch_size=[])
+
+    def __call__(self, batch: TensorDictBase) -> TensorDictBase:
+        out = self._compiled(batch) if self.compiled else self._eager_step(batch)
+        self.num_updates += 1
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        """Optimiser state and update count (the networks belong to the loss's ``state_dict``)."""
+        return {"optimizer": self.optimizer.state_dict(), "num_updates": self.num_updates}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.optimizer.load_state_dict(state_dict["optimizer"])
+        self.num_updates = int(state_dict["num_updates"])
+        if self.compiled:
+            self._init_adam_state()

@@ -1,0 +1,405 @@
+r"""A fast SAC loss: TorchRL's :class:`~torchrl.objectives.SACLoss`, written as one functional program.
+
+:class:`FastSACLoss` *is* a :class:`~torchrl.objectives.SACLoss` (same constructor,
+tensordict keys, ``set_keys``, ``make_value_estimator``, parameters, targets and
+``state_dict``), so it drops into TorchRL's ``SACTrainer``, ``SoftUpdate`` and our
+hooks, and checkpoints move freely between the two. Only ``forward`` differs: the
+twin critics run as one batched ensemble (``bmm`` over stacked weights instead of
+``vmap`` over a ``TensorDictModule``), the observation half of the critics' first
+layer is computed once and shared by the critic loss and the actor loss, and no
+TensorDict is built inside the loss. The same computation is exposed on plain
+tensors by :meth:`FastSACLoss.functional_losses`, which
+:class:`~torchrl_lapal.trainers.SACUpdater` differentiates with ``torch.func`` and
+compiles together with the Adam step, the target update and reward relabelling.
+
+The losses are those of SAC v2 with automatic entropy tuning, exactly as in
+``SACLoss`` (``tests/test_fast_sac.py`` checks losses and gradients against it):
+
+.. math::
+
+    y &= r + \gamma (1 - d) \left[\min_i Q_{\bar\theta_i}(s', a') - \alpha \log\pi(a'|s')\right],
+    \quad a' \sim \pi(\cdot|s') \\
+    L_Q &= \textstyle\sum_i \ell\left(Q_{\theta_i}(s, a), y\right), \qquad
+    L_\pi = \alpha \log\pi(\tilde a|s) - \min_i Q_{\theta_i}(s, \tilde a)\big|_{\theta\ \text{fixed}},
+    \quad \tilde a \sim \pi(\cdot|s) \\
+    L_\alpha &= -\log\alpha \left(\log\pi(\tilde a|s) + \bar{\mathcal H}\right)
+
+averaged over the batch, with :math:`\ell` the ``loss_function`` (``"smooth_l1"``
+by default, like ``SACLoss``) and :math:`d` the ``terminated`` flag.
+
+Supported networks are the ones :func:`~torchrl_lapal.modules.sac.make_sac_actor`
+and :func:`~torchrl_lapal.modules.sac.make_sac_critic` build (and any TorchRL
+actor/critic of the same shape): an MLP actor ending in a ``NormalParamExtractor``
+with a ``TanhNormal`` distribution, and an MLP critic over
+``cat(observation, action)``. The constructor checks its functional program against
+the modules numerically and raises a ``ValueError`` naming the mismatch otherwise;
+use ``torchrl.objectives.SACLoss`` for other architectures.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import NormalParamExtractor
+from torch import Tensor, nn
+from torchrl.modules import TanhNormal
+from torchrl.objectives import SACLoss
+from torchrl.objectives.utils import ValueEstimators
+from torchrl.objectives.value import TD0Estimator
+
+__all__ = ["FastSACLoss"]
+
+_ACTIVATIONS = (nn.ReLU, nn.Tanh, nn.ELU, nn.LeakyReLU, nn.SiLU, nn.GELU)
+_DISTANCES = {"smooth_l1": F.smooth_l1_loss, "l2": F.mse_loss, "l1": F.l1_loss}
+_LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def _mlp_structure(module: nn.Module, what: str) -> tuple[list[tuple[str, ...]], list[nn.Module]]:
+    """Key paths of the Linear layers of ``module`` (in order) and the activations between them."""
+    linear_paths: list[tuple[str, ...]] = []
+    activations: list[nn.Module] = []
+    for name, sub in module.named_modules():
+        if isinstance(sub, nn.Linear):
+            if len(activations) != len(linear_paths):
+                raise ValueError(
+                    f"FastSACLoss: the {what} has two Linear layers without an activation "
+                    f"between them ({name}); use torchrl.objectives.SACLoss for it"
+                )
+            linear_paths.append(tuple(name.split(".")))
+        elif isinstance(sub, _ACTIVATIONS):
+            if len(activations) != len(linear_paths) - 1:
+                raise ValueError(
+                    f"FastSACLoss: the {what} has two activations in a row or one before any "
+                    f"Linear layer ({name}); use torchrl.objectives.SACLoss for it"
+                )
+            activations.append(sub)
+        elif isinstance(sub, nn.Dropout | nn.LayerNorm | nn.BatchNorm1d):
+            raise ValueError(
+                f"FastSACLoss supports plain MLPs; the {what} has {type(sub).__name__} at {name}. "
+                "Use torchrl.objectives.SACLoss for it."
+            )
+    if not linear_paths or len(activations) != len(linear_paths) - 1:
+        raise ValueError(
+            f"FastSACLoss: the {what} must be Linear layers with one activation between "
+            f"consecutive layers (found {len(linear_paths)} Linear, {len(activations)} activations)"
+        )
+    return linear_paths, activations
+
+
+def _mlp(params: Sequence[Tensor], x: Tensor, activations: Sequence[nn.Module]) -> Tensor:
+    n = len(params) // 2
+    for i in range(n):
+        x = F.linear(x, params[2 * i], params[2 * i + 1])
+        if i < n - 1:
+            x = activations[i](x)
+    return x
+
+
+def _ensemble_tail(
+    params: Sequence[Tensor], h0: Tensor, action: Tensor, action_weight: Tensor, activations
+) -> Tensor:
+    """Critic ensemble from its first layer's observation part ``h0`` ``[E, B, H]`` on; ``[E, B]``."""
+    x = h0 + torch.matmul(action, action_weight.transpose(1, 2))
+    n = len(params) // 2
+    for i in range(1, n):
+        x = torch.baddbmm(params[2 * i + 1].unsqueeze(1), activations[i - 1](x), params[2 * i].mT)
+    return x.squeeze(-1)
+
+
+class FastSACLoss(SACLoss):
+    """:class:`~torchrl.objectives.SACLoss` computed as one functional program over a critic ensemble.
+
+    Takes exactly the arguments of ``SACLoss`` (see its documentation); the
+    options that change the algorithm beyond SAC v2 with TD(0) targets are
+    rejected with a ``ValueError``: a state-value network, ``reduction`` other than
+    ``"mean"``, ``skip_done_states`` and prioritized weights.
+
+    Args:
+        actor_network (ProbabilisticActor): MLP + ``NormalParamExtractor`` actor with a
+            ``TanhNormal`` distribution (:func:`~torchrl_lapal.modules.sac.make_sac_actor`).
+        qvalue_network (TensorDictModule): MLP critic over ``cat(observation, action)``
+            (:func:`~torchrl_lapal.modules.sac.make_sac_critic`).
+
+    Keyword Args:
+        **kwargs: the keyword arguments of ``SACLoss`` (``num_qvalue_nets``,
+            ``loss_function``, ``alpha_init``, ``min_alpha``, ``max_alpha``,
+            ``action_spec``, ``fixed_alpha``, ``target_entropy``, ...).
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
+        >>> spec = Bounded(-1, 1, shape=(2,))
+        >>> loss = FastSACLoss(make_sac_actor(3, spec, num_cells=(8,)),
+        ...                    make_sac_critic(3, 2, num_cells=(8,)), action_spec=spec)
+        >>> loss.make_value_estimator(gamma=0.99)
+        >>> batch = TensorDict({"observation": torch.randn(4, 3), "action": torch.rand(4, 2),
+        ...     ("next", "observation"): torch.randn(4, 3), ("next", "reward"): torch.randn(4, 1),
+        ...     ("next", "done"): torch.zeros(4, 1, dtype=torch.bool),
+        ...     ("next", "terminated"): torch.zeros(4, 1, dtype=torch.bool)}, batch_size=[4])
+        >>> out = loss(batch)
+        >>> sorted(out.keys())
+        ['alpha', 'entropy', 'loss_actor', 'loss_alpha', 'loss_qvalue']
+        >>> out["loss_actor"].backward()  # gradients reach the parameters, as with SACLoss
+    """
+
+    def __init__(self, actor_network, qvalue_network, value_network=None, **kwargs) -> None:
+        if value_network is not None:
+            raise ValueError("FastSACLoss implements SAC v2 (no state-value network)")
+        for option, default in (
+            ("reduction", "mean"),
+            ("skip_done_states", False),
+            ("separate_losses", False),
+            ("delay_actor", False),
+        ):
+            if kwargs.get(option, default) not in (default, None):
+                raise ValueError(
+                    f"FastSACLoss does not support {option}={kwargs[option]!r}; "
+                    "use torchrl.objectives.SACLoss"
+                )
+        if kwargs.get("loss_function", "smooth_l1") not in _DISTANCES:
+            raise ValueError(
+                f"loss_function must be one of {sorted(_DISTANCES)}, got {kwargs['loss_function']!r}"
+            )
+        if kwargs.get("delay_qvalue", True) is not True:
+            raise ValueError("FastSACLoss needs target critics (delay_qvalue=True)")
+        kwargs.setdefault("use_prioritized_weights", False)
+        if kwargs["use_prioritized_weights"] not in (False, "auto"):
+            raise ValueError("FastSACLoss does not apply prioritized-replay weights")
+        super().__init__(actor_network, qvalue_network, **kwargs)
+        self.target_entropy  # noqa: B018 - SACLoss creates this buffer lazily; not inside a transform
+        self._build_program()
+
+    # ---- structure -------------------------------------------------------------------
+    def _build_program(self) -> None:
+        actor, critic = self.actor_network, self.qvalue_network
+        actor_paths, self._actor_activations = _mlp_structure(actor, "actor")
+        critic_paths, self._critic_activations = _mlp_structure(critic, "critic")
+        extractors = [m for m in actor.modules() if isinstance(m, NormalParamExtractor)]
+        if len(extractors) != 1:
+            raise ValueError("FastSACLoss: the actor must end in one NormalParamExtractor")
+        self._scale_mapping = extractors[0].scale_mapping
+        self._scale_lb = float(extractors[0].scale_lb)
+        dist_class = getattr(actor, "distribution_class", None)
+        if dist_class is None:  # ProbabilisticActor: the distribution lives in its last module
+            dist_class = getattr(actor.module[-1], "distribution_class", None)
+        if dist_class is not TanhNormal:
+            raise ValueError(f"FastSACLoss needs a TanhNormal actor, got {dist_class}")
+        dist_kwargs = dict(actor.module[-1].distribution_kwargs)
+        if dist_kwargs.get("tanh_loc", False):
+            raise ValueError("FastSACLoss does not support TanhNormal(tanh_loc=True)")
+        low = torch.as_tensor(dist_kwargs.get("low", -1.0), dtype=torch.float32)
+        high = torch.as_tensor(dist_kwargs.get("high", 1.0), dtype=torch.float32)
+        device = self.log_alpha.device
+        self.register_buffer("_action_mid", ((high + low) / 2).to(device), persistent=False)
+        self.register_buffer("_action_half", ((high - low) / 2).to(device), persistent=False)
+        self._actor_keys = [p + (w,) for p in actor_paths for w in ("weight", "bias")]
+        self._critic_keys = [p + (w,) for p in critic_paths for w in ("weight", "bias")]
+        for keys, td in (
+            (self._actor_keys, self.actor_network_params),
+            (self._critic_keys, self.qvalue_network_params),
+        ):
+            missing = [k for k in keys if k not in td.keys(include_nested=True)]
+            if missing:
+                raise ValueError(f"FastSACLoss: Linear layers without weight and bias: {missing}")
+        obs_keys = list(actor.in_keys)
+        if len(obs_keys) != 1:
+            raise ValueError(f"FastSACLoss needs a single observation key, got {obs_keys}")
+        self._obs_key = obs_keys[0]
+        first_w = self.qvalue_network_params.get(self._critic_keys[0])
+        out_w = self.actor_network_params.get(self._actor_keys[-2])
+        self._action_dim = out_w.shape[0] // 2
+        self._obs_dim = first_w.shape[-1] - self._action_dim
+        self._check_program()
+
+    @torch.no_grad()
+    def _check_program(self) -> None:
+        """Compares the functional program with the modules on random inputs."""
+        obs = torch.randn(5, self._obs_dim, device=self.log_alpha.device)
+        act = torch.rand(5, self._action_dim, device=obs.device) * 2 - 1
+        td = TensorDict({self._obs_key: obs, self.tensor_keys.action: act}, batch_size=[5])
+        with self.actor_network_params.to_module(self.actor_network):
+            dist = self.actor_network.get_dist(td.clone())
+        loc, scale = self._loc_scale(self._actor_params(), obs)
+        ref_loc, ref_scale = dist.loc, dist.scale
+        if not (torch.allclose(loc, ref_loc, atol=1e-5) and torch.allclose(scale, ref_scale, atol=1e-5)):
+            raise ValueError(
+                "FastSACLoss: the actor's loc/scale differ from an MLP + NormalParamExtractor "
+                "reading of it; use torchrl.objectives.SACLoss for this actor"
+            )
+        critic_params = self._critic_params()
+        q = self._critic_ensemble(critic_params, obs, act)
+        for i in range(self.num_qvalue_nets):
+            with self.qvalue_network_params[i].to_module(self.qvalue_network):
+                ref = self.qvalue_network(td.clone()).get(self.tensor_keys.state_action_value)
+            if not torch.allclose(q[i], ref.reshape(-1), atol=1e-4, rtol=1e-4):
+                raise ValueError(
+                    "FastSACLoss: the critic differs from an MLP over cat(observation, action); "
+                    "use torchrl.objectives.SACLoss for this critic"
+                )
+
+    def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams):
+        """As ``SACLoss.make_value_estimator``; only TD(0) targets are implemented."""
+        if value_type not in (None, ValueEstimators.TD0):
+            raise NotImplementedError(
+                f"FastSACLoss computes TD(0) targets only, got {value_type}; use SACLoss"
+            )
+        return super().make_value_estimator(value_type, **hyperparams)
+
+    def discount(self) -> float:
+        """The TD(0) estimator's ``gamma``."""
+        estimator = self.value_estimator
+        if not isinstance(estimator, TD0Estimator):
+            raise NotImplementedError("FastSACLoss computes TD(0) targets only")
+        return float(estimator.gamma)
+
+    # ---- parameters as flat lists ---------------------------------------------------------
+    def _actor_params(self) -> list[Tensor]:
+        return [self.actor_network_params.get(k) for k in self._actor_keys]
+
+    def _critic_params(self) -> list[Tensor]:
+        return [self.qvalue_network_params.get(k) for k in self._critic_keys]
+
+    def _target_critic_params(self) -> list[Tensor]:
+        return [self.target_qvalue_network_params.get(k) for k in self._critic_keys]
+
+    def parameter_groups(self) -> dict[str, list[Tensor]]:
+        """The trainable tensors by group: ``actor``, ``critic`` and (unless fixed) ``alpha``."""
+        groups = {"actor": self._actor_params(), "critic": self._critic_params()}
+        if isinstance(self.log_alpha, nn.Parameter):
+            groups["alpha"] = [self.log_alpha]
+        return groups
+
+    def target_parameters(self) -> list[Tensor]:
+        """Target critic tensors, in the order of ``parameter_groups()["critic"]``."""
+        return self._target_critic_params()
+
+    # ---- the functional program ------------------------------------------------------------
+    def _loc_scale(self, actor_params: Sequence[Tensor], obs: Tensor) -> tuple[Tensor, Tensor]:
+        loc, raw = _mlp(actor_params, obs, self._actor_activations).chunk(2, -1)
+        return loc, self._scale_mapping(raw).clamp_min(self._scale_lb)
+
+    def sample_action(
+        self, actor_params: Sequence[Tensor], obs: Tensor, noise: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """Reparameterised tanh-Gaussian action and its log-probability (as ``TanhNormal``)."""
+        loc, scale = self._loc_scale(actor_params, obs)
+        pre = loc + scale * noise
+        lim = 1.0 - torch.finfo(pre.dtype).resolution
+        squashed = pre.tanh().clamp(-lim, lim)
+        log_prob = (
+            -0.5 * noise.pow(2)
+            - scale.log()
+            - _LOG_SQRT_2PI
+            - 2.0 * (math.log(2.0) - pre - F.softplus(-2.0 * pre))
+            - self._action_half.log()
+        ).sum(-1)
+        return squashed * self._action_half + self._action_mid, log_prob
+
+    def _critic_obs_part(self, critic_params: Sequence[Tensor], obs: Tensor) -> Tensor:
+        w0 = critic_params[0][..., : self._obs_dim]  # [E, H, obs]
+        h = torch.matmul(obs, w0.flatten(0, 1).T)  # one GEMM for the whole ensemble
+        return h.unflatten(-1, w0.shape[:2]).transpose(0, 1) + critic_params[1].unsqueeze(1)
+
+    def _critic_ensemble(self, critic_params: Sequence[Tensor], obs: Tensor, act: Tensor) -> Tensor:
+        h0 = self._critic_obs_part(critic_params, obs)
+        w_act = critic_params[0][..., self._obs_dim :]
+        return _ensemble_tail(critic_params, h0, act, w_act, self._critic_activations)
+
+    def _log_alpha(self, log_alpha: Tensor) -> Tensor:
+        if self.min_log_alpha is not None or self.max_log_alpha is not None:
+            log_alpha = log_alpha.clamp(self.min_log_alpha, self.max_log_alpha)
+        return log_alpha
+
+    def functional_losses(
+        self,
+        actor_params: Sequence[Tensor],
+        critic_params: Sequence[Tensor],
+        target_params: Sequence[Tensor],
+        log_alpha: Tensor,
+        observation: Tensor,
+        action: Tensor,
+        reward: Tensor,
+        next_observation: Tensor,
+        terminated: Tensor,
+        next_noise: Tensor,
+        noise: Tensor,
+        gamma: float | None = None,
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """The SAC losses on plain tensors: ``(loss_actor, loss_qvalue, loss_alpha, alpha, entropy)``.
+
+        ``reward`` and ``terminated`` have shape ``[B]`` or ``[B, 1]``; ``next_noise``
+        and ``noise`` are standard-normal ``[B, action_dim]`` draws for the next and
+        the current action; ``gamma`` defaults to the value estimator's. Differentiable in the parameter lists and ``log_alpha``;
+        each loss's gradient reaches only its own parameters.
+        """
+        batch = observation.shape[0]
+        gamma = self.discount() if gamma is None else gamma
+        reward = reward.reshape(batch)
+        not_done = (~terminated.reshape(batch)).to(reward.dtype)
+        log_alpha = self._log_alpha(log_alpha)
+        alpha = log_alpha.detach().exp()
+        with torch.no_grad():
+            next_action, next_log_prob = self.sample_action(actor_params, next_observation, next_noise)
+            next_q = self._critic_ensemble(target_params, next_observation, next_action)
+            next_value = (next_q - alpha * next_log_prob).min(0).values
+            target = reward + gamma * not_done * next_value
+        h0 = self._critic_obs_part(critic_params, observation)
+        w_act = critic_params[0][..., self._obs_dim :]
+        q = _ensemble_tail(critic_params, h0, action, w_act, self._critic_activations)
+        distance = _DISTANCES[self.loss_function]
+        loss_qvalue = distance(q, target.expand_as(q), reduction="none").sum(0).mean()
+        new_action, log_prob = self.sample_action(actor_params, observation, noise)
+        fixed = [p.detach() for p in critic_params]
+        q_pi = _ensemble_tail(
+            fixed, h0.detach(), new_action, w_act.detach(), self._critic_activations
+        )
+        loss_actor = (alpha * log_prob - q_pi.min(0).values).mean()
+        loss_alpha = (-log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+        return loss_actor, loss_qvalue, loss_alpha, alpha, -log_prob.detach().mean()
+
+    def batch_tensors(self, tensordict: TensorDictBase) -> tuple[Tensor, ...]:
+        """``(observation, action, reward, next_observation, terminated)`` read with the loss's keys."""
+        keys = self.tensor_keys
+        return (
+            tensordict.get(self._obs_key),
+            tensordict.get(keys.action),
+            tensordict.get(("next", keys.reward)),
+            tensordict.get(("next", self._obs_key)),
+            tensordict.get(("next", keys.terminated)),
+        )
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        obs, action, reward, next_obs, terminated = self.batch_tensors(tensordict)
+        shape = (*obs.shape[:-1], self._action_dim)
+        # Drawn in SACLoss's order (next action first), so equal seeds give equal samples.
+        next_noise = torch.randn(shape, device=obs.device, dtype=obs.dtype)
+        noise = torch.randn(shape, device=obs.device, dtype=obs.dtype)
+        loss_actor, loss_qvalue, loss_alpha, alpha, entropy = self.functional_losses(
+            self._actor_params(),
+            self._critic_params(),
+            self._target_critic_params(),
+            self.log_alpha,
+            obs,
+            action,
+            reward,
+            next_obs,
+            terminated,
+            next_noise,
+            noise,
+        )
+        return TensorDict(
+            {
+                "loss_actor": loss_actor,
+                "loss_qvalue": loss_qvalue,
+                "loss_alpha": loss_alpha,
+                "alpha": alpha,
+                "entropy": entropy,
+            },
+            batch_size=[],
+        )
