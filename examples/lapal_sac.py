@@ -35,14 +35,17 @@ from tqdm.auto import tqdm
 
 from torchrl_lapal import ActionCVAE, Discriminator, LatentActionTransform
 from torchrl_lapal.data import (
+    UniformStorageSampler,
     collect_demonstrations,
     episode_returns,
     load_demonstrations,
     save_demonstrations,
 )
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
+from torchrl_lapal.objectives import FastSACLoss
 from torchrl_lapal.trainers import (
     EvalCurve,
+    ImitationStep,
     SACUpdater,
     evaluate_policy,
     is_arm_reach,
@@ -74,7 +77,14 @@ class Config:
     env_kwargs: str = opt("{}", "JSON dict of extra env constructor arguments")
     expert_path: str | None = opt(None, "expert policy file (save_policy) for non-ArmReach envs")
     seed: int = opt(0, "seed of torch, envs and demos")
-    device: str = opt("cpu", "torch device of networks, buffers and envs")
+    device: str = opt("cpu", "torch device of networks, replay storage and sampling (cpu, cuda)")
+    sac_loss: str = opt(
+        "fast", "fast (FastSACLoss, batched critics) or torchrl (torchrl.objectives.SACLoss)"
+    )
+    compile: str = opt("auto", "compile the whole SAC step: auto (fall back to eager), true, false")
+    compile_mode: str | None = opt(
+        None, "torch.compile mode, e.g. reduce-overhead (CUDA graphs on a GPU)"
+    )
     threads: int = opt(2, "torch CPU threads")
     num_demos: int = opt(64, "expert episodes")
     demos_path: str | None = opt(
@@ -121,6 +131,11 @@ class Config:
 def main(cfg: Config) -> dict:
     if cfg.algo not in ("lapal", "gail"):
         raise ValueError(f"algo must be 'lapal' or 'gail', got {cfg.algo!r}")
+    if cfg.sac_loss not in ("fast", "torchrl"):
+        raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {cfg.sac_loss!r}")
+    compile_flags = {"auto": "auto", "true": True, "false": False}
+    if str(cfg.compile).lower() not in compile_flags:
+        raise ValueError(f"compile must be auto, true or false, got {cfg.compile!r}")
     if cfg.resume and not cfg.exp_name:
         raise ValueError("resume=true needs exp_name=<the run folder to continue>")
     torch.manual_seed(cfg.seed)
@@ -232,11 +247,11 @@ def main(cfg: Config) -> dict:
     critic = make_sac_critic(obs_dim, policy_spec.shape[-1], num_cells=cfg.critic_cells).to(
         cfg.device
     )
-    sac = SACLoss(
+    fast = cfg.sac_loss == "fast"
+    sac = (FastSACLoss if fast else SACLoss)(
         actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=policy_spec
     )
     sac.make_value_estimator(gamma=cfg.gamma)
-    sac_step = SACUpdater(sac, lr=cfg.lr, tau=cfg.tau)
     disc = Discriminator(
         obs_dim,
         cfg.latent_dim if cvae is not None else policy_spec.shape[-1],
@@ -255,11 +270,24 @@ def main(cfg: Config) -> dict:
         max_updates_per_call=max(1, math.ceil(1 / (cfg.utd * cfg.disc_every_frames))),
         device=cfg.device,
     )
+    # Fast path: the current discriminator's reward is computed inside the (compiled) SAC
+    # step; the frozen encoder's latent of each transition is computed once, at collection.
+    relabel_inside = fast and not cfg.env_reward
+    sac_step = SACUpdater(
+        sac,
+        lr=cfg.lr,
+        tau=cfg.tau,
+        compile=compile_flags[str(cfg.compile).lower()] if fast else False,
+        compile_mode=cfg.compile_mode,
+        reward_fn=updater.reward_model.reward if relabel_inside else None,
+        reward_keys=("observation", updater.reward_action_key),
+    )
     frames = start_frames
     if ckpt is not None:
         sac.load_state_dict(ckpt["sac"])
-        sac_step.optimizer.load_state_dict(ckpt["sac_optimizer"])
-        sac_step.num_updates = ckpt["sac_updates"]
+        sac_step.load_state_dict(
+            {"optimizer": ckpt["sac_optimizer"], "num_updates": ckpt["sac_updates"]}
+        )
         disc.load_state_dict(ckpt["discriminator"])
         updater.load_state_dict(ckpt["discriminator_updater"])
         torch.set_rng_state(ckpt["torch_rng"])
@@ -267,6 +295,22 @@ def main(cfg: Config) -> dict:
         print(f"[{name}] resumed at {frames} env frames, {sac_step.num_updates} SAC updates")
     replay = TensorDictReplayBuffer(
         storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
+    )
+    # Only what the updates read is stored (a shorter gather per sample).
+    stored_keys = [
+        "observation",
+        "action",
+        ("next", "observation"),
+        ("next", "reward"),
+        ("next", "done"),
+        ("next", "terminated"),
+    ]
+    if cvae is not None:
+        stored_keys += [("next", "env_action"), "latent_action"]
+    step = ImitationStep(
+        sac_step,
+        UniformStorageSampler(replay, cfg.batch_size).sample if fast else replay.sample,
+        None if cfg.env_reward else updater,
     )
     # A resumed run refills its (unsaved) buffer with the current policy before updating.
     learning_starts = frames + cfg.init_random_frames
@@ -295,16 +339,16 @@ def main(cfg: Config) -> dict:
     t_train, updates_at_start, update_credit = time.time(), sac_step.num_updates, 0.0
     losses = None
     for data in collector if collector is not None else ():
-        replay.extend(data.reshape(-1))
+        data = data.reshape(-1)
+        if updater.encode is not None:  # frozen encoder: encode each transition once
+            data = updater.encode(data)
+        replay.extend(data.select(*stored_keys))
         frames += data.numel()
         bar.update(data.numel())
         if frames >= learning_starts:
             update_credit += cfg.utd * data.numel()
         while update_credit >= 1:
-            batch = replay.sample()
-            if not cfg.env_reward:
-                batch = updater(batch, frames)  # discriminator schedule + rewards of the current D
-            losses = sac_step(batch)
+            losses = step(frames)  # discriminator schedule, current-D rewards, SAC
             update_credit -= 1
         collector.update_policy_weights_()
         if frames >= next_eval or frames >= cfg.total_frames:
@@ -362,6 +406,8 @@ def main(cfg: Config) -> dict:
         "normalized_return": curve.normalized(final),
         "best_normalized_return": max(curve.normalized(r) for _, r, _ in curve.rows),
         "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}",
+        "sac_loss": cfg.sac_loss,
+        "compiled": sac_step.compiled,
         "resumed": ckpt is not None,
     }
     (run / "summary.json").write_text(json.dumps(summary, indent=2))

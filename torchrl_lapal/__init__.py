@@ -7,7 +7,13 @@ from torchrl_lapal.envs import (
     LatentActionTransform,
 )
 from torchrl_lapal.modules import ActionCVAE, Discriminator
-from torchrl_lapal.objectives import REWARD_FORMS, CVAELoss, DiscriminatorLoss, logits_to_reward
+from torchrl_lapal.objectives import (
+    REWARD_FORMS,
+    CVAELoss,
+    DiscriminatorLoss,
+    FastSACLoss,
+    logits_to_reward,
+)
 
 __version__ = "0.1.0"
 
@@ -20,6 +26,7 @@ __all__ = [
     "Discriminator",
     "DiscriminatorLoss",
     "DiscriminatorReward",
+    "FastSACLoss",
     "LatentActionTransform",
     "logits_to_reward",
 ]

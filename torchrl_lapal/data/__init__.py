@@ -1,4 +1,4 @@
-"""Expert data: demonstrations on disk and expert policy files."""
+"""Expert data (demonstrations on disk, expert policy files) and fast replay sampling."""
 
 from torchrl_lapal.data.demonstrations import (
     DemonstrationError,
@@ -8,9 +8,11 @@ from torchrl_lapal.data.demonstrations import (
     save_demonstrations,
 )
 from torchrl_lapal.data.policies import load_policy, save_policy
+from torchrl_lapal.data.sampling import UniformStorageSampler
 
 __all__ = [
     "DemonstrationError",
+    "UniformStorageSampler",
     "collect_demonstrations",
     "episode_returns",
     "load_demonstrations",

@@ -3,5 +3,6 @@
 from torchrl_lapal.objectives.cvae import CVAELoss
 from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.objectives.rewards import REWARD_FORMS, logits_to_reward
+from torchrl_lapal.objectives.sac import FastSACLoss
 
-__all__ = ["REWARD_FORMS", "CVAELoss", "DiscriminatorLoss", "logits_to_reward"]
+__all__ = ["REWARD_FORMS", "CVAELoss", "DiscriminatorLoss", "FastSACLoss", "logits_to_reward"]

@@ -1,6 +1,10 @@
 """Training pieces: the discriminator schedule/relabelling hook and pipeline helpers."""
 
-from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater, DiscriminatorHook
+from torchrl_lapal.trainers.adversarial import (
+    AdversarialRewardUpdater,
+    DiscriminatorHook,
+    ImitationStep,
+)
 from torchrl_lapal.trainers.pipeline import (
     EvalCurve,
     evaluate_policy,
@@ -20,6 +24,7 @@ __all__ = [
     "AdversarialRewardUpdater",
     "DiscriminatorHook",
     "EvalCurve",
+    "ImitationStep",
     "SACUpdater",
     "evaluate_policy",
     "is_arm_reach",

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -13,7 +14,10 @@ from torchrl.trainers import TrainerHookBase
 
 from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 
-__all__ = ["AdversarialRewardUpdater", "DiscriminatorHook"]
+if TYPE_CHECKING:
+    from torchrl_lapal.trainers.sac import SACUpdater
+
+__all__ = ["AdversarialRewardUpdater", "DiscriminatorHook", "ImitationStep"]
 
 
 class AdversarialRewardUpdater:
@@ -99,6 +103,10 @@ class AdversarialRewardUpdater:
         self.max_updates_per_call = max_updates_per_call
         self.num_updates = 0
         self.last_metrics: TensorDictBase | None = None
+        # Set by make_adversarial_updater for fast loops (see its docstring).
+        self.reward_model: Any = None
+        self.reward_action_key: NestedKey | None = None
+        self.encode: Transform | None = None
         self._params = [p for g in optimizer.param_groups for p in g["params"]]
 
     def update(self, agent_batch: TensorDictBase) -> TensorDictBase:
@@ -210,3 +218,59 @@ class DiscriminatorHook(TrainerHookBase):
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.updater.load_state_dict(state_dict)
+
+
+class ImitationStep:
+    """One optimisation step of adversarial imitation: sample, discriminator schedule, relabel, SAC.
+
+    Calling it with the env frames collected so far samples an agent batch, runs
+    the discriminator updates that are due (:meth:`AdversarialRewardUpdater.maybe_update`),
+    then the SAC step. The reward comes from the current discriminator: computed
+    inside the SAC step when ``sac_step`` has a ``reward_fn`` (the fast, compiled
+    path), else written by ``adversarial.relabel`` before it.
+
+    Args:
+        sac_step (SACUpdater): the SAC update.
+        sample (callable): returns an agent batch (``replay.sample`` or
+            :meth:`~torchrl_lapal.data.UniformStorageSampler.sample`).
+        adversarial (AdversarialRewardUpdater, optional): discriminator schedule and
+            relabelling; ``None`` trains on the batch's own reward (oracle runs).
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
+        >>> from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
+        >>> from torchrl_lapal.objectives import FastSACLoss
+        >>> from torchrl_lapal.trainers import SACUpdater
+        >>> spec = Bounded(-1, 1, shape=(2,))
+        >>> loss = FastSACLoss(make_sac_actor(3, spec, num_cells=(8,)),
+        ...                    make_sac_critic(3, 2, num_cells=(8,)), action_spec=spec)
+        >>> loss.make_value_estimator(gamma=0.99)
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(64), batch_size=16)
+        >>> _ = rb.extend(TensorDict({"observation": torch.randn(64, 3), "action": torch.rand(64, 2),
+        ...     ("next", "observation"): torch.randn(64, 3), ("next", "reward"): torch.randn(64, 1),
+        ...     ("next", "done"): torch.zeros(64, 1, dtype=torch.bool),
+        ...     ("next", "terminated"): torch.zeros(64, 1, dtype=torch.bool)}, batch_size=[64]))
+        >>> step = ImitationStep(SACUpdater(loss), rb.sample)
+        >>> float(step(frames=64)["alpha"]) > 0
+        True
+    """
+
+    def __init__(
+        self,
+        sac_step: SACUpdater,
+        sample: Callable[[], TensorDictBase],
+        adversarial: AdversarialRewardUpdater | None = None,
+    ) -> None:
+        self.sac_step = sac_step
+        self.sample = sample
+        self.adversarial = adversarial
+
+    def __call__(self, frames: int) -> TensorDictBase:
+        batch = self.sample()
+        if self.adversarial is not None:
+            self.adversarial.maybe_update(batch, frames)
+            if self.sac_step.reward_fn is None:
+                batch = self.adversarial.relabel(batch)
+        return self.sac_step(batch)

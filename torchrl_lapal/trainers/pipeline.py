@@ -210,6 +210,16 @@ def make_adversarial_updater(
     for LAPAL; ``DiscriminatorReward`` on the env action for GAIL) and an Adam
     optimiser over the discriminator (plus the encoder when ``train_encoder``).
     Agent batches are read at ``("next", "env_action")`` for LAPAL, ``"action"`` for GAIL.
+
+    For fast loops the returned updater also carries ``reward_model`` (the
+    :class:`DiscriminatorReward`, whose :meth:`~DiscriminatorReward.reward` a
+    :class:`~torchrl_lapal.trainers.SACUpdater` can compute inside its compiled step),
+    ``reward_action_key`` (the action key that reward reads: ``"latent_action"`` for
+    LAPAL, ``"action"`` for GAIL) and ``encode`` (the ``LatentActionTransform``
+    writing ``"latent_action"``, or ``None`` for GAIL). With a frozen encoder
+    (task-agnostic) the encoding is a fixed function of the stored transition, so
+    applying ``encode`` once when data is collected gives the same rewards as
+    re-encoding every sampled batch.
     """
     loss = DiscriminatorLoss(
         discriminator,
@@ -218,13 +228,12 @@ def make_adversarial_updater(
         gradient_penalty=gradient_penalty,
     )
     reward: Transform
-    if cvae is not None:
-        reward = Compose(
-            LatentActionTransform(cvae, decode=False),
-            DiscriminatorReward(discriminator, action_key="latent_action", form=reward_form),
-        )
-    else:
-        reward = DiscriminatorReward(discriminator, action_key="action", form=reward_form)
+    encode = LatentActionTransform(cvae, decode=False) if cvae is not None else None
+    reward_action_key = "latent_action" if cvae is not None else "action"
+    reward_model = DiscriminatorReward(
+        discriminator, action_key=reward_action_key, form=reward_form
+    )
+    reward = Compose(encode, reward_model) if encode is not None else reward_model
     expert_buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(demos.shape[0], device=device), batch_size=batch_size
     )
@@ -232,7 +241,7 @@ def make_adversarial_updater(
     params = list(discriminator.parameters())
     if train_encoder and cvae is not None:
         params += list(cvae.encoder.parameters())
-    return AdversarialRewardUpdater(
+    updater = AdversarialRewardUpdater(
         loss,
         torch.optim.Adam(params, lr=lr),
         expert_buffer,
@@ -241,6 +250,10 @@ def make_adversarial_updater(
         agent_action_key=("next", "env_action") if cvae is not None else "action",
         max_updates_per_call=max_updates_per_call,
     )
+    updater.reward_model = reward_model
+    updater.reward_action_key = reward_action_key
+    updater.encode = encode
+    return updater
 
 
 class EvalCurve:

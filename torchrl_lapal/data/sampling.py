@@ -1,0 +1,58 @@
+"""Uniform minibatches read straight from a TorchRL storage, for the hot loop."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import ReplayBuffer
+from torchrl.data.replay_buffers.storages import TensorStorage
+
+__all__ = ["UniformStorageSampler"]
+
+
+class UniformStorageSampler:
+    """Samples ``batch_size`` transitions uniformly, with replacement, from a TorchRL storage.
+
+    It draws the same distribution as a ``TensorDictReplayBuffer`` with its default
+    ``RandomSampler``, but reads the storage with one ``torch.randint`` and one
+    ``storage.get(index)``: no sampler bookkeeping, no buffer transforms, no
+    ``index`` entry written into the batch. Use it where a loop samples thousands
+    of times per second; use the buffer's ``sample()`` where its transforms or
+    prioritised sampling matter. Store only the keys the loop reads (``extend``
+    with ``data.select(...)``) to keep the gather short.
+
+    Args:
+        storage (TensorStorage or ReplayBuffer): a ``LazyTensorStorage``/``LazyMemmapStorage``,
+            or a buffer holding one.
+        batch_size (int): transitions per sample.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
+        >>> _ = rb.extend(TensorDict(observation=torch.arange(10.0).unsqueeze(-1), batch_size=[10]))
+        >>> batch = UniformStorageSampler(rb, batch_size=32).sample()
+        >>> batch.shape, bool((batch["observation"] < 10).all())
+        (torch.Size([32]), True)
+    """
+
+    def __init__(self, storage: TensorStorage | ReplayBuffer, batch_size: int) -> None:
+        if isinstance(storage, ReplayBuffer):
+            storage = storage.storage
+        if not isinstance(storage, TensorStorage):
+            raise TypeError(
+                f"UniformStorageSampler reads a TensorStorage (LazyTensorStorage, "
+                f"LazyMemmapStorage), got {type(storage).__name__}"
+            )
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        self.storage = storage
+        self.batch_size = batch_size
+
+    def sample(self) -> TensorDictBase:
+        size = len(self.storage)
+        if size == 0:
+            raise RuntimeError("cannot sample from an empty storage")
+        index = torch.randint(size, (self.batch_size,), device=self.storage.device)
+        return self.storage.get(index)
