@@ -27,6 +27,7 @@ TINY = [
     "actor_cells=32,32",
     "critic_cells=32,32",
     "progress=false",
+    "compile=false",  # one test below runs the compiled step; compiling costs ~10 s per run
 ]
 
 
@@ -41,9 +42,12 @@ def _run(tmp_path, *args, env=None):
     return _script(*TINY, f"run_dir={tmp_path}", "exp_name=run", *args, env=env)
 
 
-@pytest.mark.parametrize("algo", ["lapal", "gail"])
-def test_example_runs_and_writes_its_outputs(tmp_path, algo):
-    proc = _run(tmp_path, f"algo={algo}")
+@pytest.mark.parametrize(
+    ("algo", "sac_loss", "compile"),
+    [("lapal", "fast", "true"), ("gail", "fast", "false"), ("lapal", "torchrl", "false")],
+)
+def test_example_runs_and_writes_its_outputs(tmp_path, algo, sac_loss, compile):
+    proc = _run(tmp_path, f"algo={algo}", f"sac_loss={sac_loss}", f"compile={compile}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     run = tmp_path / "run"
     summary = json.loads((run / "summary.json").read_text())
@@ -58,6 +62,7 @@ def test_example_runs_and_writes_its_outputs(tmp_path, algo):
     ):
         assert key in summary
     assert summary["algo"] == algo and summary["env_frames"] >= 512
+    assert summary["sac_loss"] == sac_loss and summary["compiled"] == (compile == "true")
     assert summary["expert_return"] > summary["random_return"]
     lines = (run / "eval.csv").read_text().strip().splitlines()
     assert lines[0].startswith("env_frames,return_mean") and len(lines) >= 3
@@ -182,3 +187,32 @@ def test_example_reuses_cached_demos_and_rejects_corrupt_ones(tmp_path):
     target.write_bytes(target.read_bytes()[:64])
     third = _run(tmp_path, "algo=gail", "total_frames=256", "exp_name=c", f"demos_path={demos}")
     assert third.returncode != 0 and "DemonstrationError" in third.stderr
+
+
+def test_throughput_benchmark_writes_its_tables(tmp_path):
+    """``benchmarks/throughput.py --quick``: every section runs and writes its CSV and table."""
+    cmd = [
+        sys.executable,
+        str(ROOT / "benchmarks" / "throughput.py"),
+        "--quick",
+        "--no-compile",
+        "--envs",
+        "HalfCheetah-v5",
+        "--out",
+        str(tmp_path),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    import csv
+
+    updates = list(csv.DictReader((tmp_path / "updates.csv").open()))
+    names = {r["config"] for r in updates}
+    assert {"torchrl_sac", "fast_sac", "lapal", "gail", "lapal_eager"} <= names
+    assert all(float(r["updates_per_s_median"]) > 0 for r in updates)
+    loop = list(csv.DictReader((tmp_path / "loop.csv").open()))
+    assert {"torchrl_sac", "lapal", "gail"} <= {r["config"] for r in loop}
+    assert all(float(r["env_frames_per_s"]) > 0 for r in loop)
+    collection = list(csv.DictReader((tmp_path / "collection.csv").open()))
+    assert len(collection) == 5 and all(float(r["env_frames_per_s"]) > 0 for r in collection)
+    table = (tmp_path / "table.md").read_text()
+    assert "updates/s" in table and "HalfCheetah-v5" in table

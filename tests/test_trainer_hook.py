@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import warnings
 
+import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.collectors import Collector
@@ -16,6 +17,7 @@ from torchrl_lapal import (
     Discriminator,
     DiscriminatorLoss,
     DiscriminatorReward,
+    FastSACLoss,
     LatentActionTransform,
 )
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
@@ -69,13 +71,14 @@ def test_schedule_counts_updates_per_frames():
     assert fresh.num_updates == 4
 
 
-def test_hook_runs_inside_torchrl_sac_trainer():
+@pytest.mark.parametrize("loss_class", [SACLoss, FastSACLoss])
+def test_hook_runs_inside_torchrl_sac_trainer(loss_class):
     torch.manual_seed(0)
     cvae = ActionCVAE(OBS, N, latent_dim=LAT, num_cells=(16,)).requires_grad_(False)
     env = TransformedEnv(ArmReachEnv(N, batch_size=[4], seed=0), LatentActionTransform(cvae))
     actor = make_sac_actor(OBS, env.action_spec[0], num_cells=(16,))
     critic = make_sac_critic(OBS, LAT, num_cells=(16,))
-    loss = SACLoss(actor, critic, action_spec=env.action_spec[0])
+    loss = loss_class(actor, critic, action_spec=env.action_spec[0])
     loss.make_value_estimator(gamma=0.99)
     disc = Discriminator(OBS, LAT, num_cells=(16,))
     before = [p.clone() for p in disc.parameters()]

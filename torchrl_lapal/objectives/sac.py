@@ -198,8 +198,8 @@ class FastSACLoss(SACLoss):
         device = self.log_alpha.device
         self.register_buffer("_action_mid", ((high + low) / 2).to(device), persistent=False)
         self.register_buffer("_action_half", ((high - low) / 2).to(device), persistent=False)
-        self._actor_keys = [p + (w,) for p in actor_paths for w in ("weight", "bias")]
-        self._critic_keys = [p + (w,) for p in critic_paths for w in ("weight", "bias")]
+        self._actor_keys = [(*p, w) for p in actor_paths for w in ("weight", "bias")]
+        self._critic_keys = [(*p, w) for p in critic_paths for w in ("weight", "bias")]
         for keys, td in (
             (self._actor_keys, self.actor_network_params),
             (self._critic_keys, self.qvalue_network_params),
@@ -227,7 +227,9 @@ class FastSACLoss(SACLoss):
             dist = self.actor_network.get_dist(td.clone())
         loc, scale = self._loc_scale(self._actor_params(), obs)
         ref_loc, ref_scale = dist.loc, dist.scale
-        if not (torch.allclose(loc, ref_loc, atol=1e-5) and torch.allclose(scale, ref_scale, atol=1e-5)):
+        if not (
+            torch.allclose(loc, ref_loc, atol=1e-5) and torch.allclose(scale, ref_scale, atol=1e-5)
+        ):
             raise ValueError(
                 "FastSACLoss: the actor's loc/scale differ from an MLP + NormalParamExtractor "
                 "reading of it; use torchrl.objectives.SACLoss for this actor"
@@ -345,7 +347,9 @@ class FastSACLoss(SACLoss):
         log_alpha = self._log_alpha(log_alpha)
         alpha = log_alpha.detach().exp()
         with torch.no_grad():
-            next_action, next_log_prob = self.sample_action(actor_params, next_observation, next_noise)
+            next_action, next_log_prob = self.sample_action(
+                actor_params, next_observation, next_noise
+            )
             next_q = self._critic_ensemble(target_params, next_observation, next_action)
             next_value = (next_q - alpha * next_log_prob).min(0).values
             target = reward + gamma * not_done * next_value

@@ -11,7 +11,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import Compose, DoubleToFloat, EnvBase, GymEnv, SerialEnv, TransformedEnv
+from torchrl.envs import Compose, DoubleToFloat, EnvBase, GymEnv, GymWrapper, TransformedEnv
 from torchrl.envs.transforms import Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.record.loggers import CSVLogger
@@ -59,8 +59,11 @@ def make_base_env(
 ) -> EnvBase:
     """The env without LAPAL transforms: ``ArmReach[-N]`` (batched in torch) or a gymnasium id.
 
-    Gymnasium envs are wrapped with ``DoubleToFloat``; ``num_envs > 1`` builds a
-    ``SerialEnv``. ``ArmReach`` takes its joint count from ``ArmReach-<N>`` or
+    Gymnasium envs are wrapped with ``DoubleToFloat``; ``num_envs > 1`` steps them in
+    one gymnasium ``SyncVectorEnv`` behind TorchRL's ``GymWrapper`` (same-step
+    autoreset), the fastest way to run 8 MuJoCo envs on this 2-core machine among
+    ``SerialEnv``, ``ParallelEnv``, ``AsyncVectorEnv`` and a two-worker
+    ``MultiSyncCollector`` (``benchmarks/throughput/table.md``). ``ArmReach`` takes its joint count from ``ArmReach-<N>`` or
     ``num_joints`` (default 10).
 
     Examples:
@@ -73,10 +76,18 @@ def make_base_env(
         n = int(match.group(1)) if match.group(1) else (num_joints or 10)
         return ArmReachEnv(n, batch_size=[num_envs], seed=seed, device=device, **env_kwargs)
 
-    def make_one() -> EnvBase:
-        return TransformedEnv(GymEnv(env_name, device=device, **env_kwargs), DoubleToFloat())
+    if num_envs == 1:
+        env: EnvBase = TransformedEnv(
+            GymEnv(env_name, device=device, **env_kwargs), DoubleToFloat()
+        )
+    else:  # the fastest of the options measured by benchmarks/throughput.py (collection section)
+        import gymnasium as gym
 
-    env = make_one() if num_envs == 1 else SerialEnv(num_envs, make_one)
+        vec = gym.vector.SyncVectorEnv(
+            [lambda: gym.make(env_name, **env_kwargs)] * num_envs,
+            autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,  # what GymWrapper accepts
+        )
+        env = TransformedEnv(GymWrapper(vec, device=device), DoubleToFloat())
     env.set_seed(seed)
     return env
 

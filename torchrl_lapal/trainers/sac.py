@@ -121,7 +121,10 @@ class SACUpdater:
                     "per-group learning rates need a FastSACLoss and the keys "
                     f"'actor', 'critic', 'alpha'; got {sorted(lr)}"
                 )
-            return [{"params": p, "lr": float(lr.get(name, 3e-4)), "name": name} for name, p in groups.items()]
+            return [
+                {"params": p, "lr": float(lr.get(name, 3e-4)), "name": name}
+                for name, p in groups.items()
+            ]
         return [{"params": p, "lr": float(lr), "name": name} for name, p in groups.items()]
 
     # ---- eager path -------------------------------------------------------------------------
@@ -169,7 +172,8 @@ class SACUpdater:
         next_noise: Tensor,
         noise: Tensor,
     ) -> Tensor:
-        loss: FastSACLoss = self.loss  # type: ignore[assignment]
+        loss = self.loss
+        assert isinstance(loss, FastSACLoss)
         obs, action, reward, next_obs, terminated = tensors
         if reward_inputs is not None and self.reward_fn is not None:
             with torch.no_grad():
@@ -213,7 +217,8 @@ class SACUpdater:
         return metrics
 
     def _compiled(self, batch: TensorDictBase) -> TensorDictBase:
-        loss: FastSACLoss = self.loss  # type: ignore[assignment]
+        loss = self.loss
+        assert isinstance(loss, FastSACLoss)
         groups = self.optimizer.param_groups
         state = self.optimizer.state
         params = [list(g["params"]) for g in groups]
@@ -245,7 +250,7 @@ class SACUpdater:
             self._compiled_step = torch.compile(self._functional_step, mode=self._compile_mode)
         try:
             metrics = self._compiled_step(*args)
-        except Exception as err:  # noqa: BLE001 - any compiler failure falls back to eager
+        except Exception as err:  # any compiler failure falls back to eager
             if self._strict_compile or self.num_updates > 0:
                 raise
             warnings.warn(

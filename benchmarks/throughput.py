@@ -1,0 +1,593 @@
+"""Training throughput, side by side in one run: SAC updates/s, training-loop env frames/s, collection.
+
+Usage::
+
+    python benchmarks/throughput.py                      # everything (~15 min on 2 CPU cores)
+    python benchmarks/throughput.py --sections updates   # update rates only
+    python benchmarks/throughput.py --quick              # tiny sizes, seconds (a smoke test)
+
+Three sections, each written as a CSV under ``--out`` (default ``benchmarks/throughput``)
+and summarised in ``table.md``:
+
+* ``updates``: optimisation steps per second on random data at HalfCheetah-v5 (17 obs,
+  6 act) and Humanoid-v5 (348, 17) dimensions, batch 256, 256x256 actor and critics
+  (Stable-Baselines3's defaults), 50k stored transitions. Configurations, timed in
+  turn within each repeat (round robin), median over repeats:
+
+  - ``torchrl_sac``: TorchRL ``SACLoss`` + ``TensorDictReplayBuffer.sample`` + Adam +
+    ``SoftUpdate``, eager (the plain TorchRL loop);
+  - ``fast_sac_eager`` / ``fast_sac``: our ``FastSACLoss`` step, eager / compiled;
+  - ``lapal``: the task-agnostic LAPAL step of ``examples/lapal_sac.py``: direct storage
+    sampling, discriminator reward of the cached latent computed inside the compiled SAC
+    step, and discriminator updates at the paper's schedule (one per 256 env frames,
+    with 8 envs and one SAC update per vector step: one per 32 SAC updates);
+  - ``lapal_eager``: the same, eager (what runs where ``torch.compile`` is unavailable);
+  - ``gail``: the same GAIL step (critic and discriminator on the env action);
+  - ``sb3``: Stable-Baselines3 ``SAC.train`` on its own replay buffer (if installed:
+    ``pip install -e ".[bench]"``).
+
+* ``loop``: env frames/s of whole training loops on the real MuJoCo env in the
+  authors' regime (8 envs, one SAC update per vector step; ours collect 64 frames and
+  then run 8 updates), after the buffer holds 1024 frames: ours (``torchrl_sac``,
+  ``lapal``, ``gail``) and SB3's ``SAC.learn`` on 8 ``DummyVecEnv`` envs.
+
+* ``collection``: env frames/s of 8 HalfCheetah-v5 envs stepped by a SAC actor,
+  TorchRL ``SerialEnv`` / ``ParallelEnv``, gymnasium ``SyncVectorEnv`` /
+  ``AsyncVectorEnv`` behind ``GymWrapper``, and a ``MultiSyncCollector`` of two
+  ``SerialEnv(4)`` workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import os
+import platform
+import warnings
+
+os.environ.setdefault("RL_WARNINGS", "False")  # before torchrl is imported
+warnings.filterwarnings("ignore", category=FutureWarning)
+warnings.filterwarnings("ignore", message=".*target network updater.*")
+warnings.filterwarnings("ignore", message=".*Nested TransformedEnvs.*")
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import DoubleToFloat, GymEnv, GymWrapper, ParallelEnv, SerialEnv, TransformedEnv
+from torchrl.objectives import SACLoss
+
+from torchrl_lapal import ActionCVAE, Discriminator, LatentActionTransform
+from torchrl_lapal.data import UniformStorageSampler
+from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
+from torchrl_lapal.objectives import FastSACLoss
+from torchrl_lapal.trainers import (
+    ImitationStep,
+    SACUpdater,
+    make_adversarial_updater,
+    make_base_env,
+)
+
+DIMS = {"HalfCheetah-v5": (17, 6), "Humanoid-v5": (348, 17)}
+UPDATE_CONFIGS = (
+    "torchrl_sac",
+    "fast_sac_eager",
+    "fast_sac",
+    "lapal",
+    "lapal_eager",
+    "gail",
+    "sb3",
+)
+LATENT_DIM = 4
+NUM_ENVS = 8
+WARM_FRAMES = [1024]  # frames stored before a loop's clock starts (--quick lowers it)
+STORED_KEYS = [
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+]
+
+
+def has_sb3() -> bool:
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+# ---- building the steps ---------------------------------------------------------------------
+
+
+def make_loss(obs_dim: int, act_dim: int, fast: bool, cells: tuple[int, ...]) -> SACLoss:
+    spec = Bounded(-1.0, 1.0, shape=(act_dim,))
+    actor = make_sac_actor(obs_dim, spec, num_cells=cells)
+    critic = make_sac_critic(obs_dim, act_dim, num_cells=cells)
+    loss = (FastSACLoss if fast else SACLoss)(actor, critic, num_qvalue_nets=2, action_spec=spec)
+    loss.make_value_estimator(gamma=0.99)
+    return loss
+
+
+def random_transitions(n: int, obs_dim: int, act_dim: int, env_act_dim: int | None) -> TensorDict:
+    data = TensorDict(
+        {
+            "observation": torch.randn(n, obs_dim),
+            "action": torch.rand(n, act_dim) * 2 - 1,
+            ("next", "observation"): torch.randn(n, obs_dim),
+            ("next", "reward"): torch.randn(n, 1),
+            ("next", "done"): torch.zeros(n, 1, dtype=torch.bool),
+            ("next", "terminated"): torch.zeros(n, 1, dtype=torch.bool),
+        },
+        batch_size=[n],
+    )
+    if env_act_dim is not None:  # LAPAL: the policy's action is the latent; keep the env action
+        data["next", "env_action"] = torch.rand(n, env_act_dim) * 2 - 1
+    return data
+
+
+def imitation_step(
+    algo: str,
+    obs_dim: int,
+    act_dim: int,
+    *,
+    compile: bool,
+    cells: tuple[int, ...],
+    buffer_data: TensorDict | None,
+    demos_n: int = 4096,
+) -> tuple[ImitationStep, TensorDictReplayBuffer, Callable]:
+    """The LAPAL/GAIL step exactly as ``examples/lapal_sac.py`` wires it (paper schedule)."""
+    lapal = algo == "lapal"
+    policy_dim = LATENT_DIM if lapal else act_dim
+    loss = make_loss(obs_dim, policy_dim, fast=True, cells=cells)
+    cvae = (
+        ActionCVAE(obs_dim, act_dim, latent_dim=LATENT_DIM).requires_grad_(False) if lapal else None
+    )
+    demos = TensorDict(
+        observation=torch.randn(demos_n, obs_dim),
+        action=torch.rand(demos_n, act_dim) * 2 - 1,
+        batch_size=[demos_n],
+    )
+    updater = make_adversarial_updater(
+        Discriminator(obs_dim, policy_dim), demos, cvae=cvae, lr=3e-5, update_every_frames=256
+    )
+    sac_step = SACUpdater(
+        loss,
+        compile=compile,
+        reward_fn=updater.reward_model.reward,
+        reward_keys=("observation", updater.reward_action_key),
+    )
+    replay = TensorDictReplayBuffer(storage=LazyTensorStorage(1_000_000), batch_size=256)
+    keys = STORED_KEYS + ([("next", "env_action"), "latent_action"] if lapal else [])
+
+    def store(data: TensorDict) -> None:
+        if updater.encode is not None:
+            data = updater.encode(data)
+        replay.extend(data.select(*keys))
+
+    if buffer_data is not None:
+        store(buffer_data)
+    return (
+        ImitationStep(sac_step, UniformStorageSampler(replay, 256).sample, updater),
+        replay,
+        store,
+    )
+
+
+def sb3_model(obs_dim: int, act_dim: int, cells: tuple[int, ...], env=None):
+    import gymnasium as gym
+    import numpy as np
+    from gymnasium import spaces
+    from stable_baselines3 import SAC
+
+    if env is None:
+
+        class Dummy(gym.Env):
+            observation_space = spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
+            action_space = spaces.Box(-1, 1, (act_dim,), np.float32)
+
+            def reset(self, seed=None, options=None):
+                return np.zeros(obs_dim, np.float32), {}
+
+            def step(self, action):
+                return np.zeros(obs_dim, np.float32), 0.0, False, False, {}
+
+        env = Dummy()
+    return SAC(
+        "MlpPolicy",
+        env,
+        batch_size=256,
+        learning_starts=WARM_FRAMES[0],
+        policy_kwargs={"net_arch": list(cells)},
+        device="cpu",
+        verbose=0,
+        seed=0,
+    )
+
+
+def update_fn(
+    name: str, obs_dim: int, act_dim: int, cells, stored: int, compile: bool = True
+) -> Callable[[int], None]:
+    """A closure running ``n`` updates of configuration ``name``."""
+    if name == "sb3":
+        import numpy as np
+
+        model = sb3_model(obs_dim, act_dim, cells)
+        rb = model.replay_buffer
+        rng = np.random.default_rng(0)
+        obs = rng.standard_normal((stored, 1, obs_dim)).astype(np.float32)
+        for i in range(stored):
+            rb.add(
+                obs[i], obs[i - 1], rng.uniform(-1, 1, (1, act_dim)), np.zeros(1), np.zeros(1), [{}]
+            )
+        model._setup_learn(10**9)
+
+        def run_sb3(n: int) -> None:
+            model.train(gradient_steps=n, batch_size=256)
+
+        return run_sb3
+    if name == "torchrl_sac" or name.startswith("fast_sac"):
+        loss = make_loss(obs_dim, act_dim, fast=name != "torchrl_sac", cells=cells)
+        step = SACUpdater(loss, compile=compile and name == "fast_sac")
+        replay = TensorDictReplayBuffer(storage=LazyTensorStorage(1_000_000), batch_size=256)
+        replay.extend(random_transitions(stored, obs_dim, act_dim, None))
+        sample = (
+            replay.sample if name == "torchrl_sac" else UniformStorageSampler(replay, 256).sample
+        )
+
+        def run_sac(n: int) -> None:
+            for _ in range(n):
+                step(sample())
+
+        return run_sac
+    algo = name.removesuffix("_eager")
+    data = random_transitions(
+        stored,
+        obs_dim,
+        LATENT_DIM if algo == "lapal" else act_dim,
+        act_dim if algo == "lapal" else None,
+    )
+    step, _, _ = imitation_step(
+        algo,
+        obs_dim,
+        act_dim,
+        compile=compile and not name.endswith("_eager"),
+        cells=cells,
+        buffer_data=data,
+    )
+    frames = [0]
+
+    def run_imitation(n: int) -> None:
+        for _ in range(n):
+            frames[0] += NUM_ENVS  # one SAC update per vector step of 8 envs
+            step(frames[0])
+
+    return run_imitation
+
+
+def bench_updates(args) -> list[dict]:
+    rows = []
+    configs = [c for c in UPDATE_CONFIGS if c != "sb3" or has_sb3()]
+    if not has_sb3():
+        print("stable-baselines3 not installed: skipping sb3 (pip install -e '.[bench]')")
+    for env_id in args.envs:
+        obs_dim, act_dim = DIMS[env_id]
+        fns = {}
+        for name in configs:
+            t0 = time.perf_counter()
+            fns[name] = update_fn(
+                name, obs_dim, act_dim, tuple(args.cells), args.stored, not args.no_compile
+            )
+            fns[name](args.warmup)  # compile, allocate, fill caches
+            print(f"[{env_id}] {name}: built and warmed up in {time.perf_counter() - t0:.1f} s")
+        rates: dict[str, list[float]] = {name: [] for name in configs}
+        for r in range(args.repeats):
+            for name, fn in fns.items():
+                t0 = time.perf_counter()
+                fn(args.updates)
+                rates[name].append(args.updates / (time.perf_counter() - t0))
+            print(
+                f"[{env_id}] repeat {r + 1}/{args.repeats}: "
+                + ", ".join(f"{n} {v[-1]:.0f}" for n, v in rates.items())
+            )
+        for name, values in rates.items():
+            rows.append(
+                {
+                    "env_dims": env_id,
+                    "obs_dim": obs_dim,
+                    "act_dim": act_dim,
+                    "config": name,
+                    "updates_per_s_median": round(statistics.median(values), 1),
+                    "updates_per_s_min": round(min(values), 1),
+                    "updates_per_s_max": round(max(values), 1),
+                    "repeats": len(values),
+                    "updates_per_repeat": args.updates,
+                }
+            )
+    return rows
+
+
+# ---- whole training loops on the real env ---------------------------------------------------
+
+
+def bench_loop(args) -> list[dict]:
+    rows = []
+    configs = ["torchrl_sac", "lapal", "gail"] + (["sb3"] if has_sb3() else [])
+    for env_id in args.envs:
+        obs_dim, act_dim = DIMS[env_id]
+        for name in configs:
+            fps = loop_fps(
+                name,
+                env_id,
+                obs_dim,
+                act_dim,
+                tuple(args.cells),
+                args.loop_frames,
+                compile=not args.no_compile,
+            )
+            print(f"[{env_id}] loop {name}: {fps:.0f} env frames/s")
+            rows.append(
+                {
+                    "env": env_id,
+                    "config": name,
+                    "env_frames_per_s": round(fps, 1),
+                    "timed_frames": args.loop_frames,
+                    "num_envs": NUM_ENVS,
+                    "updates_per_frame": 1 / NUM_ENVS,
+                }
+            )
+    return rows
+
+
+def loop_fps(
+    name: str, env_id: str, obs_dim: int, act_dim: int, cells, frames: int, compile: bool = True
+) -> float:
+    warm = WARM_FRAMES[0]
+    if name == "sb3":
+        from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.env_util import make_vec_env
+
+        class Clock(BaseCallback):
+            start: float | None = None
+
+            def _on_step(self) -> bool:
+                if self.start is None and self.num_timesteps >= warm + 256:
+                    self.start, self.frames0 = time.perf_counter(), self.num_timesteps
+                return True
+
+        env = make_vec_env(env_id, n_envs=NUM_ENVS, seed=0)
+        model = sb3_model(obs_dim, act_dim, cells, env=env)
+        clock = Clock()
+        model.learn(total_timesteps=warm + 256 + frames, callback=clock)
+        elapsed = time.perf_counter() - clock.start
+        env.close()
+        return (model.num_timesteps - clock.frames0) / elapsed
+    base = make_base_env(env_id, num_envs=NUM_ENVS, seed=0)
+    if name == "torchrl_sac":
+        loss = make_loss(obs_dim, act_dim, fast=False, cells=cells)
+        sac_step = SACUpdater(loss)
+        replay = TensorDictReplayBuffer(storage=LazyTensorStorage(1_000_000), batch_size=256)
+        step = ImitationStep(sac_step, replay.sample)
+        env = base
+
+        def store(data):
+            replay.extend(data.select(*STORED_KEYS))
+
+    else:
+        step, replay, store = imitation_step(
+            name, obs_dim, act_dim, compile=compile, cells=cells, buffer_data=None
+        )
+        loss = step.sac_step.loss
+        env = base
+        if name == "lapal":  # the policy acts in the latent space; the decoder maps to the env
+            env = TransformedEnv(base, LatentActionTransform(step.adversarial.encode.cvae))
+    # the loss's actor shares its parameters with the module the collector runs
+    collector = Collector(
+        env, loss.actor_network, frames_per_batch=64, total_frames=-1, init_random_frames=warm
+    )
+    collected, start, timed0 = 0, None, 0
+    for data in collector:
+        data = data.reshape(-1)
+        store(data)
+        collected += data.numel()
+        if collected >= warm:
+            for _ in range(data.numel() // NUM_ENVS):
+                step(collected)
+        if start is None and collected >= warm + 256:  # compiled and warm
+            start, timed0 = time.perf_counter(), collected
+        elif start is not None and collected - timed0 >= frames:
+            break
+    elapsed = time.perf_counter() - start
+    collector.shutdown()
+    return (collected - timed0) / elapsed
+
+
+# ---- collection ----------------------------------------------------------------------------
+
+
+def bench_collection(args) -> list[dict]:
+    import gymnasium as gym
+
+    env_id = "HalfCheetah-v5"
+    obs_dim, act_dim = DIMS[env_id]
+    spec = Bounded(-1.0, 1.0, shape=(act_dim,))
+
+    def one():
+        return TransformedEnv(GymEnv(env_id), DoubleToFloat())
+
+    def vector(kind):
+        make = [lambda: gym.make(env_id)] * NUM_ENVS
+        mode = gym.vector.AutoresetMode.SAME_STEP  # the reset mode TorchRL's wrapper accepts
+        cls = gym.vector.SyncVectorEnv if kind == "sync" else gym.vector.AsyncVectorEnv
+        vec = cls(make, autoreset_mode=mode)
+        return TransformedEnv(GymWrapper(vec), DoubleToFloat())
+
+    makers = {
+        "SerialEnv(8)": lambda: SerialEnv(NUM_ENVS, one),
+        "ParallelEnv(8)": lambda: ParallelEnv(NUM_ENVS, one),
+        "gymnasium SyncVectorEnv(8)": lambda: vector("sync"),
+        "gymnasium AsyncVectorEnv(8)": lambda: vector("async"),
+        "MultiSyncCollector(2 x SerialEnv(4))": None,
+    }
+    rows = []
+    for name, make in makers.items():
+        actor = make_sac_actor(obs_dim, spec, num_cells=tuple(args.cells))
+        t0 = time.perf_counter()
+        if make is None:
+            collector = MultiSyncCollector(
+                [lambda: SerialEnv(NUM_ENVS // 2, one)] * 2,
+                actor,
+                frames_per_batch=64,
+                total_frames=-1,
+            )
+        else:
+            collector = Collector(make(), actor, frames_per_batch=64, total_frames=-1)
+        startup = time.perf_counter() - t0
+        collected, start = 0, None
+        for data in collector:
+            collected += data.numel()
+            if start is None:
+                start, collected = time.perf_counter(), 0
+            elif collected >= args.collect_frames:
+                break
+        fps = collected / (time.perf_counter() - start)
+        collector.shutdown()
+        print(f"[collection] {name}: {fps:.0f} env frames/s (start-up {startup:.1f} s)")
+        rows.append(
+            {
+                "env": env_id,
+                "method": name,
+                "env_frames_per_s": round(fps, 1),
+                "startup_s": round(startup, 2),
+                "timed_frames": collected,
+            }
+        )
+    return rows
+
+
+# ---- output ---------------------------------------------------------------------------------
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    if not rows:
+        return
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def markdown(update_rows, loop_rows, collection_rows, machine: str, args) -> str:
+    lines = [f"# Training throughput\n\nMachine: {machine}. Command: `{' '.join(sys.argv)}`.\n"]
+    if update_rows:
+        lines.append(
+            f"## SAC updates/s (batch 256, {'x'.join(map(str, args.cells))} actor and critics, "
+            f"median of {args.repeats} x {args.updates} updates, round robin)\n"
+        )
+        envs = list(dict.fromkeys(r["env_dims"] for r in update_rows))
+        rate = {(r["env_dims"], r["config"]): r["updates_per_s_median"] for r in update_rows}
+        header = "| config | " + " | ".join(f"{e} dims" for e in envs) + " |"
+        lines += [header, "|---" * (len(envs) + 1) + "|"]
+        for config in dict.fromkeys(r["config"] for r in update_rows):
+            cells = []
+            for e in envs:
+                v = rate.get((e, config))
+                ratio = []
+                if ("sb3" in {c for (ee, c) in rate if ee == e}) and v is not None:
+                    ratio.append(f"{v / rate[(e, 'sb3')]:.2f}x SB3")
+                if v is not None and (e, "torchrl_sac") in rate:
+                    ratio.append(f"{v / rate[(e, 'torchrl_sac')]:.2f}x TorchRL")
+                cells.append(f"{v:.0f} ({', '.join(ratio)})" if v is not None else "-")
+            lines.append(f"| `{config}` | " + " | ".join(cells) + " |")
+        for e in envs:
+            if (e, "lapal") in rate and (e, "fast_sac") in rate:
+                overhead = rate[(e, "fast_sac")] / rate[(e, "lapal")] - 1
+                lines.append(
+                    f"\n{e} dims: relabelling + amortised discriminator add "
+                    f"{100 * overhead:.1f}% to the compiled SAC update (`lapal` vs `fast_sac`)."
+                )
+            if (e, "lapal") in rate and (e, "gail") in rate:
+                faster = rate[(e, "lapal")] / rate[(e, "gail")]
+                lines.append(f"{e} dims: LAPAL/GAIL updates/s = {faster:.2f}.")
+    if loop_rows:
+        lines.append(
+            "\n## Training-loop env frames/s (real env, 8 envs, one update per vector step)\n"
+        )
+        lines += ["| env | config | env frames/s |", "|---|---|---|"]
+        lines += [
+            f"| {r['env']} | `{r['config']}` | {r['env_frames_per_s']:.0f} |" for r in loop_rows
+        ]
+    if collection_rows:
+        lines.append("\n## Collection, 8 HalfCheetah-v5 envs with a SAC actor\n")
+        lines += ["| method | env frames/s | start-up (s) |", "|---|---|---|"]
+        lines += [
+            f"| {r['method']} | {r['env_frames_per_s']:.0f} | {r['startup_s']:.1f} |"
+            for r in collection_rows
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawTextHelpFormatter
+    )
+    parser.add_argument(
+        "--sections",
+        nargs="+",
+        default=["updates", "loop", "collection"],
+        choices=["updates", "loop", "collection"],
+    )
+    parser.add_argument("--envs", nargs="+", default=list(DIMS), choices=list(DIMS))
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--updates", type=int, default=300, help="updates per timed repeat")
+    parser.add_argument("--warmup", type=int, default=20)
+    parser.add_argument("--stored", type=int, default=50_000, help="transitions in the buffer")
+    parser.add_argument("--cells", type=int, nargs="+", default=[256, 256])
+    parser.add_argument("--loop-frames", type=int, default=4096)
+    parser.add_argument("--collect-frames", type=int, default=4096)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--out", default="benchmarks/throughput")
+    parser.add_argument(
+        "--no-compile",
+        action="store_true",
+        help="run our steps eagerly (the fallback where torch.compile is unavailable)",
+    )
+    parser.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.repeats, args.updates, args.warmup, args.stored = 1, 3, 2, 600
+        args.loop_frames = args.collect_frames = 128
+        args.warm_frames = 256
+        args.cells = [16, 16]
+    torch.set_num_threads(args.threads)
+    WARM_FRAMES[0] = getattr(args, "warm_frames", WARM_FRAMES[0])
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
+    machine = (
+        f"{platform.machine()}, {os.cpu_count()} CPU cores, {args.threads} torch threads, "
+        f"torch {torch.__version__}, no GPU used"
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    update_rows = bench_updates(args) if "updates" in args.sections else []
+    write_csv(out / "updates.csv", update_rows)
+    loop_rows = bench_loop(args) if "loop" in args.sections else []
+    write_csv(out / "loop.csv", loop_rows)
+    collection_rows = bench_collection(args) if "collection" in args.sections else []
+    write_csv(out / "collection.csv", collection_rows)
+    table = markdown(update_rows, loop_rows, collection_rows, machine, args)
+    table += f"\nTotal benchmark wall time: {time.time() - t0:.0f} s.\n"
+    (out / "table.md").write_text(table)
+    print(table)
+
+
+if __name__ == "__main__":
+    main()

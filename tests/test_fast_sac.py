@@ -1,0 +1,285 @@
+"""FastSACLoss and the SACUpdater paths agree with TorchRL's SACLoss + Adam + SoftUpdate."""
+
+from __future__ import annotations
+
+import copy
+import warnings
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.objectives import SACLoss, ValueEstimators
+
+from torchrl_lapal import ActionCVAE, Discriminator
+from torchrl_lapal.data import UniformStorageSampler
+from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
+from torchrl_lapal.objectives import FastSACLoss
+from torchrl_lapal.trainers import ImitationStep, SACUpdater, make_adversarial_updater
+
+OBS, ACT, B = 5, 3, 64
+
+
+def _nets(low=-1.0, high=1.0, cells=(32, 32)):
+    spec = Bounded(low, high, shape=(ACT,))
+    return (
+        spec,
+        make_sac_actor(OBS, spec, num_cells=cells),
+        make_sac_critic(OBS, ACT, num_cells=cells),
+    )
+
+
+def _batch(low=-1.0, high=1.0, n=B):
+    return TensorDict(
+        {
+            "observation": torch.randn(n, OBS),
+            "action": torch.rand(n, ACT) * (high - low) + low,
+            ("next", "observation"): torch.randn(n, OBS),
+            ("next", "reward"): torch.randn(n, 1),
+            ("next", "done"): torch.rand(n, 1) < 0.2,
+            ("next", "terminated"): torch.rand(n, 1) < 0.2,
+        },
+        batch_size=[n],
+    )
+
+
+def _pair(low=-1.0, high=1.0, **kwargs):
+    """A SACLoss and a FastSACLoss with identical parameters."""
+    spec, actor, critic = _nets(low, high)
+    kwargs = {"alpha_init": 0.3, "action_spec": spec, **kwargs}
+    ref = SACLoss(actor, critic, **kwargs)
+    ref.make_value_estimator(gamma=0.9)
+    ref(_batch(low, high))  # materialises SACLoss's lazy buffers
+    fast = FastSACLoss(*_nets(low, high)[1:], **kwargs)
+    fast.make_value_estimator(gamma=0.9)
+    fast.load_state_dict(ref.state_dict())
+    return ref, fast
+
+
+@pytest.mark.parametrize("loss_function", ["smooth_l1", "l2"])
+@pytest.mark.parametrize("bounds", [(-1.0, 1.0), (-2.0, 0.5)])
+def test_same_losses_and_gradients_as_torchrl(loss_function, bounds):
+    ref, fast = _pair(*bounds, loss_function=loss_function, min_alpha=0.01, max_alpha=10.0)
+    assert set(ref.state_dict()) == set(fast.state_dict())  # checkpoints interchange
+    batch = _batch(*bounds)
+    outs, grads = [], []
+    for loss in (ref, fast):
+        torch.manual_seed(1)  # same noise: FastSACLoss draws it in SACLoss's order
+        out = loss(batch.clone())
+        loss.zero_grad()
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+        outs.append(out.detach())
+        grads.append({n: p.grad.clone() for n, p in loss.named_parameters() if p.grad is not None})
+    for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
+        torch.testing.assert_close(outs[1][key], outs[0][key], rtol=1e-5, atol=1e-5)
+    assert set(grads[0]) == set(grads[1]) and len(grads[0]) >= 13  # actor, critics, log_alpha
+    for name in grads[0]:
+        torch.testing.assert_close(grads[1][name], grads[0][name], rtol=1e-4, atol=1e-6)
+
+
+def test_each_loss_term_reaches_only_its_parameters():
+    _, fast = _pair()
+    out = fast(_batch())
+    groups = fast.parameter_groups()
+    for term, owner in (
+        ("loss_qvalue", "critic"),
+        ("loss_actor", "actor"),
+        ("loss_alpha", "alpha"),
+    ):
+        fast.zero_grad()
+        out[term].backward(retain_graph=True)
+        for name, params in groups.items():
+            touched = any(p.grad is not None and p.grad.abs().sum() > 0 for p in params)
+            assert touched == (name == owner), (term, name)
+
+
+def _relabel_fn():
+    w = torch.randn(OBS + ACT)
+    return lambda obs, act: torch.cat([obs, act], -1) @ w
+
+
+def test_updater_paths_agree_and_relabel_inside_the_step():
+    """5 steps: SACLoss+Adam+SoftUpdate == FastSACLoss eager == compiled, rewards from reward_fn."""
+    reward_fn = _relabel_fn()
+    batch = _batch(-2.0, 0.5)
+    relabelled = batch.clone()
+    relabelled["next", "reward"] = reward_fn(batch["observation"], batch["action"]).unsqueeze(-1)
+    ref, fast = _pair(-2.0, 0.5)
+    compiled = copy.deepcopy(fast)
+    steps = [
+        (SACUpdater(ref, lr=1e-3, tau=0.05), relabelled),
+        (SACUpdater(fast, lr=1e-3, tau=0.05, reward_fn=reward_fn), batch),
+        (SACUpdater(compiled, lr=1e-3, tau=0.05, reward_fn=reward_fn, compile=True), batch),
+    ]
+    assert steps[2][0].compiled
+    for step, data in steps:
+        torch.manual_seed(3)
+        for _ in range(5):
+            out = step(data.clone())
+        assert step.num_updates == 5
+    states = [step.loss.state_dict() for step, _ in steps]
+    for state in states[1:]:
+        for key, value in states[0].items():
+            torch.testing.assert_close(state[key], value, rtol=1e-4, atol=1e-5, msg=key)
+    # The parameters moved (a comparison of unchanged weights would prove nothing).
+    assert not torch.allclose(states[0]["log_alpha"], torch.tensor(0.3).log())
+    assert float(out["alpha"]) > 0
+    # Adam's state is a torch.optim.Adam state on every path: identical after 5 steps.
+    for a, b in zip(
+        steps[0][0].optimizer.state.values(), steps[2][0].optimizer.state.values(), strict=False
+    ):
+        assert float(a["step"]) == float(b["step"]) == 5
+
+
+def test_per_group_learning_rates():
+    _, fast = _pair()
+    step = SACUpdater(fast, lr={"actor": 0.0, "critic": 1e-3, "alpha": 0.0})
+    groups = {g["name"]: g["lr"] for g in step.optimizer.param_groups}
+    assert groups == {"actor": 0.0, "critic": 1e-3, "alpha": 0.0}
+    before = {k: [p.clone() for p in v] for k, v in fast.parameter_groups().items()}
+    step(_batch())
+    after = fast.parameter_groups()
+    assert all(torch.equal(a, b) for a, b in zip(before["actor"], after["actor"], strict=True))
+    assert torch.equal(before["alpha"][0], after["alpha"][0])
+    assert any(
+        not torch.equal(a, b) for a, b in zip(before["critic"], after["critic"], strict=True)
+    )
+    with pytest.raises(ValueError, match="per-group"):
+        SACUpdater(_pair()[0], lr={"actor": 1e-3})
+    with pytest.raises(ValueError, match="per-group"):
+        SACUpdater(_pair()[1], lr={"policy": 1e-3})
+
+
+def test_state_dict_round_trip_between_paths():
+    _, fast = _pair()
+    eager = SACUpdater(fast)
+    for _ in range(2):
+        eager(_batch())
+    state = copy.deepcopy(eager.state_dict())
+    _, other = _pair()
+    other.load_state_dict(fast.state_dict())
+    resumed = SACUpdater(other)
+    resumed.load_state_dict(state)
+    assert resumed.num_updates == 2
+    for a, b in zip(eager.optimizer.state.values(), resumed.optimizer.state.values(), strict=True):
+        torch.testing.assert_close(a["exp_avg"], b["exp_avg"])
+
+
+def test_compile_auto_falls_back_to_eager(monkeypatch):
+    _, fast = _pair()
+
+    def broken_compile(fn, **kwargs):
+        def fail(*args, **kw):
+            raise RuntimeError("no C++ compiler")
+
+        return fail
+
+    monkeypatch.setattr(torch, "compile", broken_compile)
+    step = SACUpdater(fast, compile="auto")
+    with pytest.warns(UserWarning, match="running SAC eagerly"):
+        out = step(_batch())
+    assert not step.compiled and step.num_updates == 1 and torch.isfinite(out["loss_qvalue"])
+    strict = SACUpdater(copy.deepcopy(fast), compile=True)
+    with pytest.raises(RuntimeError, match="no C"):
+        strict(_batch())
+
+
+def test_rejects_what_it_does_not_implement():
+    spec, actor, critic = _nets()
+    value = TensorDictModule(nn.Linear(OBS, 1), ["observation"], ["state_value"])
+    with pytest.raises(ValueError, match="v2"):
+        FastSACLoss(actor, critic, value, action_spec=spec)
+    with pytest.raises(ValueError, match="reduction"):
+        FastSACLoss(actor, critic, action_spec=spec, reduction="none")
+    with pytest.raises(ValueError, match="loss_function"):
+        FastSACLoss(actor, critic, action_spec=spec, loss_function="huber")
+    with pytest.raises(NotImplementedError, match="TD"):
+        FastSACLoss(actor, critic, action_spec=spec).make_value_estimator(ValueEstimators.TDLambda)
+    normed = TensorDictModule(
+        nn.Sequential(nn.Linear(OBS + ACT, 8), nn.LayerNorm(8), nn.ReLU(), nn.Linear(8, 1)),
+        ["observation", "action"],
+        ["state_action_value"],
+    )
+    with pytest.raises(ValueError, match="LayerNorm"):
+        FastSACLoss(actor, normed, action_spec=spec)
+    with pytest.raises(ValueError, match="FastSACLoss"):
+        SACUpdater(SACLoss(actor, critic, action_spec=spec), compile=True)
+
+
+def test_uniform_storage_sampler():
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(50))
+    sampler = UniformStorageSampler(rb, batch_size=4000)
+    with pytest.raises(RuntimeError, match="empty"):
+        sampler.sample()
+    rb.extend(TensorDict(x=torch.arange(10.0), batch_size=[10]))
+    values = sampler.sample()["x"]
+    assert set(values.long().tolist()) == set(range(10))  # uniform over what is stored
+    assert abs(values.mean().item() - 4.5) < 0.2
+    with pytest.raises(TypeError, match="TensorStorage"):
+        UniformStorageSampler(object(), 4)
+    with pytest.raises(ValueError, match="batch_size"):
+        UniformStorageSampler(rb, 0)
+
+
+def test_encode_once_at_collection_equals_reencoding_every_sample(arm_demos):
+    """Fast LAPAL step (cached latent, reward inside SAC) sees the rewards of the transform path."""
+    obs_dim, act_dim, lat = arm_demos["observation"].shape[-1], arm_demos["action"].shape[-1], 2
+    data = TensorDict(
+        {
+            "observation": torch.randn(512, obs_dim),
+            "action": torch.rand(512, lat) * 2 - 1,
+            ("next", "observation"): torch.randn(512, obs_dim),
+            ("next", "reward"): torch.zeros(512, 1),
+            ("next", "done"): torch.zeros(512, 1, dtype=torch.bool),
+            ("next", "terminated"): torch.zeros(512, 1, dtype=torch.bool),
+            ("next", "env_action"): torch.rand(512, act_dim) * 2 - 1,
+        },
+        batch_size=[512],
+    )
+    cvae = ActionCVAE(obs_dim, act_dim, latent_dim=lat, num_cells=(16,)).requires_grad_(False)
+    disc = Discriminator(obs_dim, lat, num_cells=(16,))
+    spec = Bounded(-1.0, 1.0, shape=(lat,))
+    actor = make_sac_actor(obs_dim, spec, num_cells=(16,))
+    critic = make_sac_critic(obs_dim, lat, num_cells=(16,))
+    rewards: dict[bool, list[torch.Tensor]] = {True: [], False: []}
+    for inside in (True, False):
+        loss = FastSACLoss(copy.deepcopy(actor), copy.deepcopy(critic), action_spec=spec)
+        loss.make_value_estimator(gamma=0.99)
+        updater = make_adversarial_updater(
+            copy.deepcopy(disc), arm_demos, cvae=cvae, update_every_frames=8, batch_size=64
+        )
+        reward = updater.reward_model.reward
+
+        def recording_reward(obs, z, reward=reward):
+            rewards[True].append(reward(obs, z).reshape(-1))
+            return rewards[True][-1]
+
+        sac = SACUpdater(
+            loss,
+            reward_fn=recording_reward if inside else None,
+            reward_keys=("observation", updater.reward_action_key),
+        )
+        if not inside:  # record what the relabelling transform wrote into each batch
+            relabel = updater.relabel
+
+            def recording_relabel(batch, relabel=relabel):
+                out = relabel(batch)
+                rewards[False].append(out["next", "reward"].reshape(-1))
+                return out
+
+            updater.relabel = recording_relabel
+        rb = TensorDictReplayBuffer(storage=LazyTensorStorage(1000))
+        rb.extend(updater.encode(data.clone()) if inside else data.clone())
+        step = ImitationStep(sac, UniformStorageSampler(rb, 64).sample, updater)
+        torch.manual_seed(7)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for frames in range(8, 80, 8):
+                step(frames)
+        assert updater.num_updates == 9 and sac.num_updates == 9
+    assert len(rewards[True]) == len(rewards[False]) == 9
+    for fast, slow in zip(rewards[True], rewards[False], strict=True):
+        torch.testing.assert_close(fast, slow, rtol=1e-5, atol=1e-6)
+    assert not torch.allclose(rewards[True][0], rewards[True][-1])  # the discriminator moved
