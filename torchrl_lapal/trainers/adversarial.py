@@ -111,6 +111,14 @@ class AdversarialRewardUpdater:
 
     def update(self, agent_batch: TensorDictBase) -> TensorDictBase:
         """One discriminator step on ``agent_batch`` and a fresh expert batch."""
+        missing = [k for k in self.agent_keys if k not in agent_batch.keys(True)]
+        if missing:
+            raise KeyError(
+                f"the agent batch has no {missing}; with a frozen encoder the latent is "
+                "written at collection: apply the updater's `encode` to collected data"
+                if "latent_action" in missing
+                else f"the agent batch has no {missing}"
+            )
         expert = self.expert_buffer.sample()
         n = min(expert.shape[0], agent_batch.shape[0])
         keys = self.loss.tensor_keys

@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
+from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, GymEnv, GymWrapper, TransformedEnv
 from torchrl.envs.transforms import Transform
@@ -216,25 +217,35 @@ def make_adversarial_updater(
     """Wires the discriminator side of LAPAL (``cvae`` given) or GAIL (``cvae=None``).
 
     Builds the expert buffer from ``demos`` (``observation``, env ``action``), the
-    :class:`DiscriminatorLoss` (encoding env actions with ``cvae`` for LAPAL), the
-    relabelling transform (``LatentActionTransform`` encode + ``DiscriminatorReward``
-    for LAPAL; ``DiscriminatorReward`` on the env action for GAIL) and an Adam
-    optimiser over the discriminator (plus the encoder when ``train_encoder``).
-    Agent batches are read at ``("next", "env_action")`` for LAPAL, ``"action"`` for GAIL.
+    :class:`DiscriminatorLoss`, the relabelling transform (``LatentActionTransform``
+    encode + ``DiscriminatorReward`` for LAPAL; ``DiscriminatorReward`` on the env
+    action for GAIL) and an Adam optimiser over the discriminator (plus the encoder
+    when ``train_encoder``).
+
+    Where the discriminator's latents come from:
+
+    * GAIL (``cvae=None``): no latents; agent batches are read at ``"action"``.
+    * Task-agnostic LAPAL (frozen ``cvae``): the encoding is a fixed function of a
+      transition, so it is computed once: the expert latents when the expert buffer
+      is built, each agent transition's latent when it is collected (apply the
+      returned ``updater.encode`` to collected data; it writes ``"latent_action"``,
+      where agent batches are read). This gives exactly the rewards and updates of
+      re-encoding every sampled batch, at no per-update encoding cost.
+    * Task-aware LAPAL (``train_encoder=True``): the encoder moves, so expert and
+      agent env actions (``("next", "env_action")``) are re-encoded by the current
+      encoder in every update, with the gradient reaching it.
 
     For fast loops the returned updater also carries ``reward_model`` (the
     :class:`DiscriminatorReward`, whose :meth:`~DiscriminatorReward.reward` a
     :class:`~torchrl_lapal.trainers.SACUpdater` can compute inside its compiled step),
     ``reward_action_key`` (the action key that reward reads: ``"latent_action"`` for
     LAPAL, ``"action"`` for GAIL) and ``encode`` (the ``LatentActionTransform``
-    writing ``"latent_action"``, or ``None`` for GAIL). With a frozen encoder
-    (task-agnostic) the encoding is a fixed function of the stored transition, so
-    applying ``encode`` once when data is collected gives the same rewards as
-    re-encoding every sampled batch.
+    writing ``"latent_action"``, or ``None`` for GAIL).
     """
+    frozen = cvae is not None and not train_encoder
     loss = DiscriminatorLoss(
         discriminator,
-        action_encoder=cvae,
+        action_encoder=None if frozen else cvae,
         train_encoder=train_encoder,
         gradient_penalty=gradient_penalty,
     )
@@ -248,17 +259,25 @@ def make_adversarial_updater(
     expert_buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(demos.shape[0], device=device), batch_size=batch_size
     )
-    expert_buffer.extend(demos.select("observation", "action"))
+    expert = demos.select("observation", "action")
+    if frozen:
+        assert cvae is not None
+        with torch.no_grad():
+            expert["action"] = cvae.encode(expert["observation"], expert["action"])
+    expert_buffer.extend(expert)
     params = list(discriminator.parameters())
     if train_encoder and cvae is not None:
         params += list(cvae.encoder.parameters())
+    agent_action_key: NestedKey = "action"
+    if cvae is not None:
+        agent_action_key = "latent_action" if frozen else ("next", "env_action")
     updater = AdversarialRewardUpdater(
         loss,
         torch.optim.Adam(params, lr=lr),
         expert_buffer,
         reward,
         update_every_frames=update_every_frames,
-        agent_action_key=("next", "env_action") if cvae is not None else "action",
+        agent_action_key=agent_action_key,
         max_updates_per_call=max_updates_per_call,
     )
     updater.reward_model = reward_model
