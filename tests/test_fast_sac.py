@@ -272,7 +272,10 @@ def test_encode_once_at_collection_equals_reencoding_every_sample(arm_demos):
             updater.relabel = recording_relabel
         rb = TensorDictReplayBuffer(storage=LazyTensorStorage(1000))
         rb.extend(updater.encode(data.clone()) if inside else data.clone())
-        step = ImitationStep(sac, UniformStorageSampler(rb, 64).sample, updater)
+        sample = UniformStorageSampler(rb, 64).sample
+        if not inside:  # encode every sampled batch instead of once per stored transition
+            sample = lambda sample=sample, encode=updater.encode: encode(sample())  # noqa: E731
+        step = ImitationStep(sac, sample, updater)
         torch.manual_seed(7)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

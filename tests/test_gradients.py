@@ -85,6 +85,7 @@ def test_task_agnostic_update_leaves_a_trainable_cvae_unchanged():
         },
         batch_size=[16],
     )
+    agent = updater.encode(agent)  # frozen encoder: the latent is written once, at collection
     for frames in range(1, 4):
         updater(agent, frames)
     assert updater.num_updates == 3
