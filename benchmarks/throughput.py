@@ -87,6 +87,7 @@ UPDATE_CONFIGS = (
 LATENT_DIM = 4
 NUM_ENVS = 8
 WARM_FRAMES = [1024]  # frames stored before a loop's clock starts (--quick lowers it)
+RUN: dict = {"device": torch.device("cpu"), "compile_mode": None}  # set from the command line
 STORED_KEYS = [
     "observation",
     "action",
@@ -109,9 +110,10 @@ def has_sb3() -> bool:
 
 
 def make_loss(obs_dim: int, act_dim: int, fast: bool, cells: tuple[int, ...]) -> SACLoss:
-    spec = Bounded(-1.0, 1.0, shape=(act_dim,))
-    actor = make_sac_actor(obs_dim, spec, num_cells=cells)
-    critic = make_sac_critic(obs_dim, act_dim, num_cells=cells)
+    device = RUN["device"]
+    spec = Bounded(-1.0, 1.0, shape=(act_dim,), device=device)
+    actor = make_sac_actor(obs_dim, spec, num_cells=cells).to(device)
+    critic = make_sac_critic(obs_dim, act_dim, num_cells=cells).to(device)
     loss = (FastSACLoss if fast else SACLoss)(actor, critic, num_qvalue_nets=2, action_spec=spec)
     loss.make_value_estimator(gamma=0.99)
     return loss
@@ -131,7 +133,7 @@ def random_transitions(n: int, obs_dim: int, act_dim: int, env_act_dim: int | No
     )
     if env_act_dim is not None:  # LAPAL: the policy's action is the latent; keep the env action
         data["next", "env_action"] = torch.rand(n, env_act_dim) * 2 - 1
-    return data
+    return data.to(RUN["device"])
 
 
 def imitation_step(
@@ -148,24 +150,33 @@ def imitation_step(
     lapal = algo == "lapal"
     policy_dim = LATENT_DIM if lapal else act_dim
     loss = make_loss(obs_dim, policy_dim, fast=True, cells=cells)
-    cvae = (
-        ActionCVAE(obs_dim, act_dim, latent_dim=LATENT_DIM).requires_grad_(False) if lapal else None
-    )
+    device = RUN["device"]
+    cvae = None
+    if lapal:
+        cvae = ActionCVAE(obs_dim, act_dim, latent_dim=LATENT_DIM).to(device).requires_grad_(False)
     demos = TensorDict(
         observation=torch.randn(demos_n, obs_dim),
         action=torch.rand(demos_n, act_dim) * 2 - 1,
         batch_size=[demos_n],
     )
     updater = make_adversarial_updater(
-        Discriminator(obs_dim, policy_dim), demos, cvae=cvae, lr=3e-5, update_every_frames=256
+        Discriminator(obs_dim, policy_dim).to(device),
+        demos,
+        cvae=cvae,
+        lr=3e-5,
+        update_every_frames=256,
+        device=device,
     )
     sac_step = SACUpdater(
         loss,
         compile=compile,
         reward_fn=updater.reward_model.reward,
         reward_keys=("observation", updater.reward_action_key),
+        compile_mode=RUN["compile_mode"],
     )
-    replay = TensorDictReplayBuffer(storage=LazyTensorStorage(1_000_000), batch_size=256)
+    replay = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(1_000_000, device=device), batch_size=256
+    )
     keys = STORED_KEYS + ([("next", "env_action"), "latent_action"] if lapal else [])
 
     def store(data: TensorDict) -> None:
@@ -207,7 +218,7 @@ def sb3_model(obs_dim: int, act_dim: int, cells: tuple[int, ...], env=None):
         batch_size=256,
         learning_starts=WARM_FRAMES[0],
         policy_kwargs={"net_arch": list(cells)},
-        device="cpu",
+        device=str(RUN["device"]),
         verbose=0,
         seed=0,
     )
@@ -236,8 +247,12 @@ def update_fn(
         return run_sb3
     if name == "torchrl_sac" or name.startswith("fast_sac"):
         loss = make_loss(obs_dim, act_dim, fast=name != "torchrl_sac", cells=cells)
-        step = SACUpdater(loss, compile=compile and name == "fast_sac")
-        replay = TensorDictReplayBuffer(storage=LazyTensorStorage(1_000_000), batch_size=256)
+        step = SACUpdater(
+            loss, compile=compile and name == "fast_sac", compile_mode=RUN["compile_mode"]
+        )
+        replay = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(1_000_000, device=RUN["device"]), batch_size=256
+        )
         replay.extend(random_transitions(stored, obs_dim, act_dim, None))
         sample = (
             replay.sample if name == "torchrl_sac" else UniformStorageSampler(replay, 256).sample
@@ -275,7 +290,7 @@ def update_fn(
 
 def bench_updates(args) -> list[dict]:
     rows = []
-    configs = [c for c in UPDATE_CONFIGS if c != "sb3" or has_sb3()]
+    configs = [c for c in args.configs if c != "sb3" or has_sb3()]
     if not has_sb3():
         print("stable-baselines3 not installed: skipping sb3 (pip install -e '.[bench]')")
     for env_id in args.envs:
@@ -370,11 +385,13 @@ def loop_fps(
         elapsed = time.perf_counter() - clock.start
         env.close()
         return (model.num_timesteps - clock.frames0) / elapsed
-    base = make_base_env(env_id, num_envs=NUM_ENVS, seed=0)
+    base = make_base_env(env_id, num_envs=NUM_ENVS, seed=0, device=RUN["device"])
     if name == "torchrl_sac":
         loss = make_loss(obs_dim, act_dim, fast=False, cells=cells)
         sac_step = SACUpdater(loss)
-        replay = TensorDictReplayBuffer(storage=LazyTensorStorage(1_000_000), batch_size=256)
+        replay = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(1_000_000, device=RUN["device"]), batch_size=256
+        )
         step = ImitationStep(sac_step, replay.sample)
         env = base
 
@@ -391,7 +408,12 @@ def loop_fps(
             env = TransformedEnv(base, LatentActionTransform(step.adversarial.encode.cvae))
     # the loss's actor shares its parameters with the module the collector runs
     collector = Collector(
-        env, loss.actor_network, frames_per_batch=64, total_frames=-1, init_random_frames=warm
+        env,
+        loss.actor_network,
+        frames_per_batch=64,
+        total_frames=-1,
+        init_random_frames=warm,
+        device=RUN["device"],
     )
     collected, start, timed0 = 0, None, 0
     for data in collector:
@@ -547,6 +569,9 @@ def main(argv=None) -> None:
     )
     parser.add_argument("--envs", nargs="+", default=list(DIMS), choices=list(DIMS))
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--configs", nargs="+", default=list(UPDATE_CONFIGS), choices=list(UPDATE_CONFIGS)
+    )
     parser.add_argument("--updates", type=int, default=300, help="updates per timed repeat")
     parser.add_argument("--warmup", type=int, default=20)
     parser.add_argument("--stored", type=int, default=50_000, help="transitions in the buffer")
@@ -554,6 +579,12 @@ def main(argv=None) -> None:
     parser.add_argument("--loop-frames", type=int, default=4096)
     parser.add_argument("--collect-frames", type=int, default=4096)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--device", default="cpu", help="networks, replay storage, sampling")
+    parser.add_argument(
+        "--compile-mode",
+        default=None,
+        help="torch.compile mode, e.g. reduce-overhead (CUDA graphs)",
+    )
     parser.add_argument("--out", default="benchmarks/throughput")
     parser.add_argument(
         "--no-compile",
@@ -569,10 +600,14 @@ def main(argv=None) -> None:
         args.cells = [16, 16]
     torch.set_num_threads(args.threads)
     WARM_FRAMES[0] = getattr(args, "warm_frames", WARM_FRAMES[0])
+    RUN.update(device=torch.device(args.device), compile_mode=args.compile_mode)
     logging.getLogger("torchrl").setLevel(logging.WARNING)
+    gpu = "no GPU used"
+    if RUN["device"].type == "cuda":
+        gpu = f"GPU {torch.cuda.get_device_name(RUN['device'])}"
     machine = (
         f"{platform.machine()}, {os.cpu_count()} CPU cores, {args.threads} torch threads, "
-        f"torch {torch.__version__}, no GPU used"
+        f"torch {torch.__version__}, device {RUN['device']}, {gpu}"
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -259,7 +259,7 @@ def make_adversarial_updater(
     expert_buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(demos.shape[0], device=device), batch_size=batch_size
     )
-    expert = demos.select("observation", "action")
+    expert = demos.select("observation", "action").to(device)
     if frozen:
         assert cvae is not None
         with torch.no_grad():

@@ -154,8 +154,10 @@ class SACUpdater:
                 raise ValueError("the compiled step implements plain Adam only")
             for p in group["params"]:
                 state = self.optimizer.state[p]
-                if not state:
-                    state["step"] = torch.tensor(0.0)
+                if state:  # the compiled update keeps the step count beside its parameter
+                    state["step"] = state["step"].to(p.device)
+                else:
+                    state["step"] = torch.tensor(0.0, device=p.device)
                     state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
                     state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
 
