@@ -286,3 +286,23 @@ def test_encode_once_at_collection_equals_reencoding_every_sample(arm_demos):
     for fast, slow in zip(rewards[True], rewards[False], strict=True):
         torch.testing.assert_close(fast, slow, rtol=1e-5, atol=1e-6)
     assert not torch.allclose(rewards[True][0], rewards[True][-1])  # the discriminator moved
+
+
+def test_compiled_step_resumes_from_a_state_dict():
+    """A compiled updater restored from another's state continues exactly like the original."""
+    _, fast = _pair()
+    first = SACUpdater(fast, lr=1e-3, compile=True)
+    batch = _batch()
+    for _ in range(3):
+        first(batch.clone())
+    other = copy.deepcopy(fast)
+    second = SACUpdater(other, lr=1e-3, compile=True)
+    second.load_state_dict(copy.deepcopy(first.state_dict()))
+    assert second.num_updates == 3
+    for step in (first, second):
+        torch.manual_seed(11)
+        for _ in range(2):
+            step(batch.clone())
+    for key, value in fast.state_dict().items():
+        torch.testing.assert_close(other.state_dict()[key], value, msg=key)
+    assert all(float(s["step"]) == 5 for s in second.optimizer.state.values())

@@ -104,6 +104,7 @@ class SACUpdater:
         self._strict_compile = compile is True
         self._compile_mode = compile_mode
         self._compiled_step: Any = None
+        self._state_lists: tuple | None = None
         if self.compiled:
             self._gamma = loss.discount()
             self._init_adam_state()
@@ -223,11 +224,17 @@ class SACUpdater:
         assert isinstance(loss, FastSACLoss)
         groups = self.optimizer.param_groups
         state = self.optimizer.state
-        params = [list(g["params"]) for g in groups]
-        exp_avg = [[state[p]["exp_avg"] for p in g["params"]] for g in groups]
-        exp_avg_sq = [[state[p]["exp_avg_sq"] for p in g["params"]] for g in groups]
-        steps = [[state[p]["step"] for p in g["params"]] for g in groups]
-        hyper = [(g["lr"], *g["betas"], g["eps"]) for g in groups]
+        if self._state_lists is None or self._state_lists[0] is not state:
+            # Rebuilt only when the optimiser's state is replaced (load_state_dict).
+            self._state_lists = (
+                state,
+                [list(g["params"]) for g in groups],
+                [[state[p]["exp_avg"] for p in g["params"]] for g in groups],
+                [[state[p]["exp_avg_sq"] for p in g["params"]] for g in groups],
+                [[state[p]["step"] for p in g["params"]] for g in groups],
+            )
+        _, params, exp_avg, exp_avg_sq, steps = self._state_lists
+        hyper = [(g["lr"], *g["betas"], g["eps"]) for g in groups]  # read each step: lr may change
         tensors = loss.batch_tensors(batch)
         reward_inputs = None
         if self.reward_fn is not None:
@@ -275,5 +282,6 @@ class SACUpdater:
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.optimizer.load_state_dict(state_dict["optimizer"])
         self.num_updates = int(state_dict["num_updates"])
+        self._state_lists = None
         if self.compiled:
             self._init_adam_state()
