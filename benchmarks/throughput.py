@@ -50,6 +50,7 @@ os.environ.setdefault("RL_WARNINGS", "False")  # before torchrl is imported
 warnings.filterwarnings("ignore", category=FutureWarning)
 warnings.filterwarnings("ignore", message=".*target network updater.*")
 warnings.filterwarnings("ignore", message=".*Nested TransformedEnvs.*")
+import contextlib
 import statistics
 import sys
 import time
@@ -325,6 +326,7 @@ def bench_updates(args) -> list[dict]:
                     "updates_per_s_max": round(max(values), 1),
                     "repeats": len(values),
                     "updates_per_repeat": args.updates,
+                    "updates_per_s_each_repeat": " ".join(f"{v:.1f}" for v in values),
                 }
             )
     return rows
@@ -507,6 +509,18 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+def read_csv(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:  # numbers back to numbers
+        for key, value in row.items():
+            with contextlib.suppress(TypeError, ValueError):
+                row[key] = float(value)
+    return rows
+
+
 def markdown(update_rows, loop_rows, collection_rows, machine: str, args) -> str:
     lines = [f"# Training throughput\n\nMachine: {machine}. Command: `{' '.join(sys.argv)}`.\n"]
     if update_rows:
@@ -529,7 +543,18 @@ def markdown(update_rows, loop_rows, collection_rows, machine: str, args) -> str
                     ratio.append(f"{v / rate[(e, 'torchrl_sac')]:.2f}x TorchRL")
                 cells.append(f"{v:.0f} ({', '.join(ratio)})" if v is not None else "-")
             lines.append(f"| `{config}` | " + " | ".join(cells) + " |")
+        each = {
+            (r["env_dims"], r["config"]): [float(v) for v in r["updates_per_s_each_repeat"].split()]
+            for r in update_rows
+        }
         for e in envs:
+            if (e, "lapal") in each and (e, "sb3") in each:
+                ratios = [a / b for a, b in zip(each[(e, "lapal")], each[(e, "sb3")], strict=True)]
+                lines.append(
+                    f"\n{e} dims: LAPAL/SB3 ratio of each repeat's neighbouring timings: "
+                    + ", ".join(f"{x:.2f}" for x in ratios)
+                    + f" (median {statistics.median(ratios):.2f})."
+                )
             if (e, "lapal") in rate and (e, "fast_sac") in rate:
                 overhead = rate[(e, "fast_sac")] / rate[(e, "lapal")] - 1
                 lines.append(
@@ -612,13 +637,22 @@ def main(argv=None) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
-    update_rows = bench_updates(args) if "updates" in args.sections else []
-    write_csv(out / "updates.csv", update_rows)
-    loop_rows = bench_loop(args) if "loop" in args.sections else []
-    write_csv(out / "loop.csv", loop_rows)
-    collection_rows = bench_collection(args) if "collection" in args.sections else []
-    write_csv(out / "collection.csv", collection_rows)
+    sections = {"updates": bench_updates, "loop": bench_loop, "collection": bench_collection}
+    rows = {}
+    for name, bench in sections.items():
+        if name in args.sections:
+            rows[name] = bench(args)
+            write_csv(out / f"{name}.csv", rows[name])
+        else:  # table.md also summarises sections measured by an earlier run into --out
+            rows[name] = read_csv(out / f"{name}.csv")
+    update_rows, loop_rows, collection_rows = rows["updates"], rows["loop"], rows["collection"]
     table = markdown(update_rows, loop_rows, collection_rows, machine, args)
+    reused = [name for name in sections if name not in args.sections and rows[name]]
+    if reused:
+        table += (
+            f"\nSections {', '.join(reused)} were read from the CSVs an earlier run left in "
+            f"`{out}` (same machine; see the git history of those files for its command).\n"
+        )
     table += f"\nTotal benchmark wall time: {time.time() - t0:.0f} s.\n"
     (out / "table.md").write_text(table)
     print(table)
