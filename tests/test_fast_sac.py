@@ -289,7 +289,8 @@ def test_encode_once_at_collection_equals_reencoding_every_sample(arm_demos):
 
 
 def test_compiled_step_resumes_from_a_state_dict():
-    """A compiled updater restored from another's state continues exactly like the original."""
+    """A compiled updater built around a trained loss and given the optimiser state continues
+    exactly like the original (building it leaves the trained target critics alone)."""
     _, fast = _pair()
     first = SACUpdater(fast, lr=1e-3, compile=True)
     batch = _batch()

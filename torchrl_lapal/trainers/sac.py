@@ -98,7 +98,11 @@ class SACUpdater:
         self.reward_fn = reward_fn
         self.reward_keys = reward_keys
         self.optimizer = torch.optim.Adam(self._param_groups(loss, lr))
+        # SoftUpdate copies the critics into their targets when it is built; keep the targets
+        # as they are, so that an updater built around a trained or restored loss resumes it.
+        targets = {k: v.clone() for k, v in loss.state_dict().items() if "target_" in k}
         self.target_updater = SoftUpdate(loss, tau=tau)
+        loss.load_state_dict(targets, strict=False)
         self.num_updates = 0
         self.compiled = bool(compile) and fast
         self._strict_compile = compile is True
