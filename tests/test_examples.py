@@ -216,3 +216,46 @@ def test_throughput_benchmark_writes_its_tables(tmp_path):
     assert len(collection) == 5 and all(float(r["env_frames_per_s"]) > 0 for r in collection)
     table = (tmp_path / "table.md").read_text()
     assert "updates/s" in table and "HalfCheetah-v5" in table
+
+
+def _expert_script(tmp_path, *args):
+    cmd = [
+        sys.executable,
+        str(ROOT / "examples" / "train_expert.py"),
+        "env=HalfCheetah-v5",
+        "init_random_frames=200",
+        "frames_per_batch=200",
+        "eval_every_frames=400",
+        "eval_episodes=1",
+        "final_episodes=2",
+        "max_episode_steps=50",
+        "cells=16,16",
+        "batch_size=32",
+        "compile=false",
+        "progress=false",
+        f"out_dir={tmp_path / 'expert'}",
+        *args,
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
+
+
+def test_train_expert_writes_a_loadable_expert_and_resumes(tmp_path):
+    proc = _expert_script(tmp_path, "total_frames=400")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = tmp_path / "expert"
+    meta = json.loads((out / "expert.json").read_text())
+    for key in ("env", "env_kwargs", "training_frames", "wall_s", "seed", "return_mean", "command"):
+        assert key in meta
+    assert meta["training_frames"] == 400 and meta["episodes"] == 2
+    from torchrl_lapal.data import load_policy
+
+    assert load_policy(out / "expert") is not None
+    again = _expert_script(tmp_path, "total_frames=400")  # refuses to overwrite a run
+    assert again.returncode != 0 and "resume=true" in again.stderr
+    resumed = _expert_script(tmp_path, "total_frames=800", "resume=true")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "resumed at 400 env frames" in resumed.stdout
+    rows = (out / "eval.csv").read_text().strip().splitlines()
+    assert [int(r.split(",")[0]) for r in rows[1:]] == [400, 800]
+    assert json.loads((out / "expert.json").read_text())["training_frames"] == 800
+    assert (out / "learning_curve.png").stat().st_size > 1000

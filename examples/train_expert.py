@@ -1,0 +1,235 @@
+"""SAC expert on a gymnasium MuJoCo env's true reward, resumable, for LAPAL's demonstrations.
+
+Usage::
+
+    python examples/train_expert.py env=HalfCheetah-v5                 # 3M frames at most
+    python examples/train_expert.py env=Walker2d-v5 total_frames=1000000 seed=1
+    python examples/train_expert.py env=HalfCheetah-v5 resume=true     # continue out_dir's run
+    python examples/train_expert.py --help                             # every option
+
+Everything lands in ``<out_dir>`` (default ``experts/<env>``): ``checkpoint.pt``
+(networks, optimiser, frame count, RNG; written atomically at every evaluation),
+``eval.csv`` and ``learning_curve.png`` (deterministic evaluations),
+``best.pt``/``best.json`` (the best-evaluated policy, weights only, loadable with
+``torchrl_lapal.data.load_policy``), and at the end ``expert.pt``/``expert.json``: the
+best policy re-evaluated over ``final_episodes`` deterministic episodes, with its
+env id and kwargs, training frames, wall time, seed, return mean/std and the
+command. The replay buffer is not saved; a resumed run refills it with the current
+policy before updating again.
+
+SAC follows the usual MuJoCo setup (SB3/CleanRL defaults): one env, one update per
+env frame, 256x256 networks, lr 3e-4, batch 256, 10k random frames, automatic
+entropy tuning from alpha 1. The update is the compiled :class:`FastSACLoss` step
+of ``examples/lapal_sac.py`` with the env's reward.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shlex
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from tqdm.auto import tqdm
+
+from torchrl_lapal.data import UniformStorageSampler, load_policy, save_policy
+from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
+from torchrl_lapal.objectives import FastSACLoss
+from torchrl_lapal.trainers import (
+    EvalCurve,
+    ImitationStep,
+    SACUpdater,
+    evaluate_policy,
+    load_checkpoint,
+    make_base_env,
+    save_checkpoint,
+)
+from torchrl_lapal.utils import apply_overrides, config_help
+from torchrl_lapal.viz import plot_learning_curve
+
+
+def opt(default, help: str):
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass
+class Config:
+    env: str = opt("HalfCheetah-v5", "gymnasium env id")
+    env_kwargs: str = opt("{}", "JSON dict of gymnasium.make keyword arguments")
+    seed: int = opt(0, "seed of torch and the envs")
+    device: str = opt("cpu", "torch device of networks, replay storage and sampling")
+    threads: int = opt(2, "torch CPU threads")
+    total_frames: int = opt(3_000_000, "env frames (the issue's cap per expert)")
+    target_return: float | None = opt(
+        None, "stop early once an evaluation's mean return reaches this"
+    )
+    num_envs: int = opt(1, "envs stepped together")
+    frames_per_batch: int = opt(1000, "frames per collector batch")
+    utd: float = opt(1.0, "SAC updates per env frame")
+    init_random_frames: int = opt(10_000, "uniform random actions before the policy acts")
+    batch_size: int = opt(256, "SAC batch size")
+    buffer_size: int = opt(1_000_000, "replay capacity")
+    gamma: float = opt(0.99, "discount")
+    tau: float = opt(0.005, "target soft-update rate")
+    lr: float = opt(3e-4, "actor, critic and alpha learning rate")
+    alpha_init: float = opt(1.0, "initial entropy coefficient (tuned automatically)")
+    cells: tuple[int, ...] = opt((256, 256), "actor and critic hidden sizes")
+    compile: str = opt("auto", "compile the SAC step: auto, true or false")
+    eval_every_frames: int = opt(20_000, "env frames between evaluations")
+    eval_episodes: int = opt(5, "deterministic episodes per evaluation")
+    final_episodes: int = opt(16, "deterministic episodes of the final evaluation")
+    max_episode_steps: int = opt(1000, "evaluation episode cap")
+    out_dir: str | None = opt(None, "output folder (default experts/<env>)")
+    resume: bool = opt(False, "continue out_dir from its checkpoint.pt")
+    progress: bool = opt(True, "progress bar")
+
+
+def main(cfg: Config) -> dict:
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    t_start = time.time()
+    out = Path(cfg.out_dir or Path("experts") / cfg.env.split("-")[0].lower())
+    ckpt_path = out / "checkpoint.pt"
+    if cfg.resume and not ckpt_path.is_file():
+        raise FileNotFoundError(f"resume=true but there is no {ckpt_path} to resume from")
+    if not cfg.resume and ckpt_path.is_file():
+        raise FileExistsError(f"{ckpt_path} exists: pass resume=true or another out_dir")
+    ckpt = load_checkpoint(ckpt_path) if cfg.resume else None
+    out.mkdir(parents=True, exist_ok=True)
+    frames = ckpt["frames"] if ckpt is not None else 0
+    (out / ("config.json" if ckpt is None else f"config.resume-{frames}.json")).write_text(
+        json.dumps(dataclasses.asdict(cfg), indent=2)
+    )
+    env_kwargs = json.loads(cfg.env_kwargs)
+    kw = {"device": cfg.device, "env_kwargs": env_kwargs}
+    env = make_base_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed + frames, **kw)
+    eval_env = make_base_env(cfg.env, seed=cfg.seed + 10_000, **kw)
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    spec = eval_env.action_spec
+    actor = make_sac_actor(obs_dim, spec, num_cells=cfg.cells).to(cfg.device)
+    critic = make_sac_critic(obs_dim, spec.shape[-1], num_cells=cfg.cells).to(cfg.device)
+    loss = FastSACLoss(actor, critic, alpha_init=cfg.alpha_init, action_spec=spec)
+    loss.make_value_estimator(gamma=cfg.gamma)
+    flags = {"auto": "auto", "true": True, "false": False}
+    sac_step = SACUpdater(loss, lr=cfg.lr, tau=cfg.tau, compile=flags[str(cfg.compile).lower()])
+    # Evaluations are raw returns (expert 1 / random 0 normalisation does not apply here).
+    curve = EvalCurve(out / "eval.csv", expert_return=1.0, random_return=0.0)
+    best, wall_before = -float("inf"), 0.0
+    if ckpt is not None:
+        wall_before = ckpt["wall_s"]
+        loss.load_state_dict(ckpt["loss"])
+        sac_step.load_state_dict(ckpt["sac_step"])
+        torch.set_rng_state(ckpt["torch_rng"])
+        curve.rows = [r for r in EvalCurve.read(out / "eval.csv") if r[0] <= frames]
+        best = ckpt["best_return"]
+        print(f"[{cfg.env}] resumed at {frames} env frames, best return {best:.1f}")
+    replay = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
+    )
+    keys = ["observation", "action", ("next", "observation"), ("next", "reward")]
+    keys += [("next", "done"), ("next", "terminated")]
+    step = ImitationStep(sac_step, UniformStorageSampler(replay, cfg.batch_size).sample)
+    # A resumed run refills its (unsaved) buffer with the current policy before updating.
+    learning_starts = frames + (cfg.init_random_frames if ckpt is None else 10 * cfg.batch_size)
+    collector = Collector(
+        env,
+        actor,
+        frames_per_batch=cfg.frames_per_batch,
+        total_frames=max(cfg.total_frames - frames, 1),
+        init_random_frames=cfg.init_random_frames if ckpt is None else 0,
+        device=cfg.device,
+    )
+    next_eval = (frames // cfg.eval_every_frames + 1) * cfg.eval_every_frames
+    bar = tqdm(total=cfg.total_frames, initial=frames, desc=cfg.env, disable=not cfg.progress)
+    t_train, credit, reached = time.time(), 0.0, False
+    eval_kw = {"num_episodes": cfg.eval_episodes, "max_steps": cfg.max_episode_steps}
+    for data in collector if frames < cfg.total_frames else ():
+        replay.extend(data.reshape(-1).select(*keys))
+        frames += data.numel()
+        bar.update(data.numel())
+        if frames >= learning_starts:
+            credit += cfg.utd * data.numel()
+        while credit >= 1:
+            losses = step(frames)
+            credit -= 1
+        collector.update_policy_weights_()
+        if frames >= next_eval or frames >= cfg.total_frames:
+            next_eval += cfg.eval_every_frames
+            mean, std = evaluate_policy(eval_env, actor, **eval_kw)
+            curve.add(frames, mean, std)
+            if mean > best:
+                best = mean
+                meta = {"env": cfg.env, "env_kwargs": env_kwargs, "frames": frames}
+                meta["return_mean"], meta["return_std"] = mean, std
+                save_policy(
+                    actor, out / "best", observation_dim=obs_dim, num_cells=cfg.cells, metadata=meta
+                )
+            bar.set_postfix(ret=f"{mean:.0f}", best=f"{best:.0f}")
+            ups = (sac_step.num_updates / max(time.time() - t_train, 1e-9)) if frames else 0.0
+            print(
+                f"[{cfg.env}] {frames} frames: return {mean:.1f} ± {std:.1f} (best {best:.1f}), "
+                f"alpha {float(losses['alpha']) if sac_step.num_updates else float('nan'):.3f}, "
+                f"{ups:.0f} updates/s since start",
+                flush=True,
+            )
+            save_checkpoint(
+                ckpt_path,
+                {
+                    "frames": frames,
+                    "loss": loss.state_dict(),
+                    "sac_step": sac_step.state_dict(),
+                    "torch_rng": torch.get_rng_state(),
+                    "best_return": best,
+                    "wall_s": wall_before + time.time() - t_start,
+                },
+            )
+            plot_learning_curve(
+                out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {cfg.env}"
+            )
+            if cfg.target_return is not None and mean >= cfg.target_return:
+                reached = True
+                break
+    bar.close()
+    collector.shutdown()
+
+    # ---- final: the best policy over final_episodes deterministic episodes -------------------
+    if not (out / "best.pt").is_file():
+        raise RuntimeError("no evaluation ran: raise total_frames above eval_every_frames")
+    policy = load_policy(out / "best").to(cfg.device)
+    mean, std = evaluate_policy(
+        eval_env, policy, num_episodes=cfg.final_episodes, max_steps=cfg.max_episode_steps
+    )
+    best_meta = json.loads((out / "best.json").read_text())
+    metadata = {
+        "env": cfg.env,
+        "env_kwargs": env_kwargs,
+        "training_frames": frames,
+        "best_policy_at_frames": best_meta["frames"],
+        "wall_s": round(wall_before + time.time() - t_start, 1),  # all runs of this folder
+        "seed": cfg.seed,
+        "return_mean": mean,
+        "return_std": std,
+        "episodes": cfg.final_episodes,
+        "deterministic": True,
+        "stopped_at_target": reached,
+        "command": "python examples/train_expert.py " + " ".join(map(shlex.quote, sys.argv[1:])),
+        "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}",
+    }
+    save_policy(
+        policy, out / "expert", observation_dim=obs_dim, num_cells=cfg.cells, metadata=metadata
+    )
+    print(json.dumps(metadata, indent=2))
+    return metadata
+
+
+if __name__ == "__main__":
+    if any(a in ("-h", "--help") for a in sys.argv[1:]):
+        print(__doc__ + "\nOptions (key=value):\n" + config_help(Config()))
+        sys.exit(0)
+    main(apply_overrides(Config(), sys.argv[1:]))
