@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from torchrl_lapal.data import load_demonstrations
 
@@ -259,3 +260,41 @@ def test_train_expert_writes_a_loadable_expert_and_resumes(tmp_path):
     assert [int(r.split(",")[0]) for r in rows[1:]] == [400, 800]
     assert json.loads((out / "expert.json").read_text())["training_frames"] == 800
     assert (out / "learning_curve.png").stat().st_size > 1000
+    # Demonstrations from that expert: one command, reproducible from the seed, validated on load.
+    demo_args = [
+        sys.executable,
+        str(ROOT / "examples" / "make_demos.py"),
+        "env=HalfCheetah-v5",
+        f"expert_path={out / 'expert'}",
+        "num_demos=3",
+        "num_envs=2",
+        "max_steps=30",
+    ]
+    for name, seed in (("a", 5), ("b", 5), ("c", 6)):
+        made = subprocess.run(
+            [*demo_args, f"seed={seed}", f"out_dir={tmp_path / name}"],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            cwd=ROOT,
+        )
+        assert made.returncode == 0, made.stderr[-3000:]
+    a, b, c = (load_demonstrations(tmp_path / n) for n in "abc")
+    assert a.batch_size[0] == 3 * 30 and int(a["episode"].max()) == 2
+    assert torch.equal(a["observation"], b["observation"]) and torch.equal(a["action"], b["action"])
+    assert not torch.equal(a["observation"], c["observation"])
+    info = json.loads((tmp_path / "a" / "demonstrations.json").read_text())
+    assert info["env_kwargs"] == {} and info["num_episodes"] == 3  # metadata sits at top level
+    again = subprocess.run(
+        [*demo_args, f"out_dir={tmp_path / 'a'}"], capture_output=True, text=True, cwd=ROOT
+    )
+    assert again.returncode != 0 and "already holds" in again.stderr
+
+
+def test_fixed_horizon_kwargs_for_terminating_envs():
+    sys.path.insert(0, str(ROOT / "examples"))
+    from make_demos import default_env_kwargs
+
+    assert default_env_kwargs("Walker2d-v5") == {"terminate_when_unhealthy": False}
+    assert default_env_kwargs("Humanoid-v5") == {"terminate_when_unhealthy": False}
+    assert default_env_kwargs("HalfCheetah-v5") == {}

@@ -1,0 +1,114 @@
+"""Expert demonstrations for LAPAL/GAIL: deterministic episodes of a trained expert, cached on disk.
+
+Usage::
+
+    python examples/make_demos.py env=HalfCheetah-v5        # experts/halfcheetah/expert -> demos/halfcheetah
+    python examples/make_demos.py env=Walker2d-v5 seed=3 num_demos=64
+    python examples/make_demos.py --help
+
+Writes ``<out_dir>`` (default ``demos/<env>``) with :func:`torchrl_lapal.data.save_demonstrations`
+(memory-mapped tensors, ``demonstrations.json`` with dtypes, SHA-256 checksums and the
+metadata below); ``examples/lapal_sac.py demos_path=<out_dir>`` loads and validates it.
+The same seed gives the same episodes (the expert acts deterministically; the envs'
+initial states come from the seed).
+
+Horizons follow the authors: every episode lasts the env's 1000 steps. Walker2d, Ant
+and Humanoid are made with ``terminate_when_unhealthy=False`` (the default
+``env_kwargs`` here), so an expert that falls keeps its episode instead of ending it
+early; that removes absorbing states from the data, and with them the reward bias a
+discriminator reward has at variable-length episode ends. HalfCheetah never
+terminates. The imitation runs use the same kwargs (pass them as ``env_kwargs``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from torchrl_lapal.data import (
+    collect_demonstrations,
+    episode_returns,
+    load_policy,
+    save_demonstrations,
+)
+from torchrl_lapal.trainers import make_base_env
+from torchrl_lapal.utils import apply_overrides, config_help
+
+FIXED_HORIZON_KWARGS = {"terminate_when_unhealthy": False}
+TERMINATING_ENVS = ("Walker2d", "Ant", "Humanoid", "Hopper")
+
+
+def opt(default, help: str):
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass
+class Config:
+    env: str = opt("HalfCheetah-v5", "gymnasium env id")
+    env_kwargs: str | None = opt(
+        None, "JSON gymnasium.make kwargs (default: terminate_when_unhealthy=false where it exists)"
+    )
+    expert_path: str | None = opt(None, "expert policy (default experts/<env>/expert)")
+    num_demos: int = opt(64, "deterministic expert episodes")
+    seed: int = opt(0, "seed of the envs' initial states")
+    num_envs: int = opt(8, "envs stepped together")
+    max_steps: int = opt(1000, "episode length cap")
+    out_dir: str | None = opt(None, "output folder (default demos/<env>)")
+    threads: int = opt(2, "torch CPU threads")
+
+
+def default_env_kwargs(env: str) -> dict:
+    """The authors' fixed 1000-step horizons: no termination for the envs that have it."""
+    return dict(FIXED_HORIZON_KWARGS) if env.split("-")[0] in TERMINATING_ENVS else {}
+
+
+def main(cfg: Config) -> dict:
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    t0 = time.time()
+    short = cfg.env.split("-")[0].lower()
+    expert_path = Path(cfg.expert_path or Path("experts") / short / "expert")
+    out = Path(cfg.out_dir or Path("demos") / short)
+    if (out / "demonstrations.json").is_file():
+        raise FileExistsError(f"{out} already holds demonstrations; pass another out_dir")
+    env_kwargs = (
+        json.loads(cfg.env_kwargs) if cfg.env_kwargs is not None else default_env_kwargs(cfg.env)
+    )
+    expert = load_policy(expert_path)
+    env = make_base_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, env_kwargs=env_kwargs)
+    demos = collect_demonstrations(env, expert, cfg.num_demos, max_steps=cfg.max_steps)
+    returns = episode_returns(demos)
+    lengths = torch.bincount(demos["episode"].reshape(-1))
+    expert_info_file = expert_path.with_suffix(".json")
+    metadata = {
+        "env": cfg.env,
+        "env_kwargs": env_kwargs,
+        "expert": str(expert_path),
+        "expert_metadata": json.loads(expert_info_file.read_text()),
+        "seed": cfg.seed,
+        "num_episodes": cfg.num_demos,
+        "episode_length_min": int(lengths.min()),
+        "episode_length_max": int(lengths.max()),
+        "return_mean": float(returns.mean()),
+        "return_std": float(returns.std(unbiased=False)),
+        "deterministic": True,
+        "config": dataclasses.asdict(cfg),
+        "wall_s": round(time.time() - t0, 1),
+    }
+    save_demonstrations(demos, out, metadata=metadata)
+    summary = {k: v for k, v in metadata.items() if k not in ("expert_metadata", "config")}
+    print(json.dumps(summary, indent=2))
+    return metadata
+
+
+if __name__ == "__main__":
+    if any(a in ("-h", "--help") for a in sys.argv[1:]):
+        print(__doc__ + "\nOptions (key=value):\n" + config_help(Config()))
+        sys.exit(0)
+    main(apply_overrides(Config(), sys.argv[1:]))
