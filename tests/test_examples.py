@@ -298,3 +298,27 @@ def test_fixed_horizon_kwargs_for_terminating_envs():
     assert default_env_kwargs("Walker2d-v5") == {"terminate_when_unhealthy": False}
     assert default_env_kwargs("Humanoid-v5") == {"terminate_when_unhealthy": False}
     assert default_env_kwargs("HalfCheetah-v5") == {}
+
+
+def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
+    """``benchmarks/imitation.py run`` (tidy CSVs, resumable) then ``report`` (figure, table)."""
+    script = str(ROOT / "benchmarks" / "imitation.py")
+    tiny = [t for t in TINY if not t.startswith(("env=", "total_frames=", "eval_every_frames="))]
+    run = [sys.executable, script, "run", "--env", "ArmReach-4", "--seeds", "0", "--frames", "512"]
+    run += ["--eval-every", "256", "--threads", "1", "--out", str(tmp_path), *tiny]
+    proc = subprocess.run(run, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    import csv
+
+    results = list(csv.DictReader((tmp_path / "results.csv").open()))
+    assert sorted(r["algo"] for r in results) == ["gail", "lapal"]
+    curves = list(csv.DictReader((tmp_path / "curves.csv").open()))
+    assert {"env", "algo", "seed", "env_frames", "normalized_return"} <= set(curves[0])
+    again = subprocess.run(run, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert again.returncode == 0 and "started" not in again.stdout  # finished runs are skipped
+    report = [sys.executable, script, "report", "--out", str(tmp_path), "--budgets", "256", "512"]
+    proc = subprocess.run(report, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    table = (tmp_path / "table.md").read_text()
+    assert "| lapal |" in table and "| gail |" in table and "(n=1)" in table
+    assert (tmp_path / "curves.png").stat().st_size > 1000

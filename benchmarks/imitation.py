@@ -1,0 +1,228 @@
+"""Imitation benchmark harness: run {LAPAL, GAIL} on one env, then report figure and table.
+
+Usage::
+
+    # runs examples/lapal_sac.py once per (algo, seed); resumable (finished runs are skipped)
+    python benchmarks/imitation.py run --env HalfCheetah-v5 --frames 300000 --eval-every 20000 \\
+        --seeds 0 1 2 --out benchmarks/mujoco/halfcheetah \\
+        expert_path=experts/halfcheetah/expert demos_path=demos/halfcheetah
+    # figure (mean ± std over seeds, expert at 1) and table of normalized return at budgets
+    python benchmarks/imitation.py report --out benchmarks/mujoco/halfcheetah --budgets 100000 300000
+
+``run`` writes ``<out>/runs/<env>__<algo>__<seed>/`` (the example's run folders) and
+the tidy ``<out>/results.csv`` (one row per finished run: its ``summary.json``) and
+``<out>/curves.csv`` (one row per evaluation: env, algo, seed, env_frames,
+return_mean, return_std, normalized_return). ``report`` reads only those two CSVs
+and writes ``<out>/curves.png`` and ``<out>/table.md``; at each budget a run counts
+with its last evaluation at or before the budget, and runs that have not reached
+the budget yet are left out of that column (its ``n`` says how many seeds count).
+Extra ``key=value`` arguments after ``run``'s options go to ``examples/lapal_sac.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULT_KEYS = [
+    "run",
+    "env",
+    "algo",
+    "seed",
+    "env_frames",
+    "sac_updates",
+    "wall_s",
+    "expert_return",
+    "random_return",
+    "final_return",
+    "normalized_return",
+    "best_normalized_return",
+]
+
+
+def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen | None:
+    name = f"{env}__{algo}__{seed}"
+    run = out / "runs" / name
+    if (run / "summary.json").is_file():
+        return None
+    cmd = [
+        sys.executable,
+        str(ROOT / "examples" / "lapal_sac.py"),
+        f"env={env}",
+        f"algo={algo}",
+        f"seed={seed}",
+        f"total_frames={args.frames}",
+        f"eval_every_frames={args.eval_every}",
+        f"threads={args.threads}",
+        "progress=false",
+        f"run_dir={out / 'runs'}",
+        f"exp_name={name}",
+        *(["resume=true"] if (run / "checkpoint.pt").is_file() else []),  # crashed: continue
+        *args.overrides,
+    ]
+    log = open(out / "runs" / f"{name}.log", "a")  # noqa: SIM115 - closed with the process
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+
+
+def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
+    """``results.csv`` and ``curves.csv`` from the finished runs under ``<out>/runs``."""
+    results, curves = [], []
+    for summary in sorted((out / "runs").glob("*/summary.json")):
+        row = {**json.loads(summary.read_text()), "run": summary.parent.name}
+        results.append(row)
+        with open(summary.parent / "eval.csv") as f:
+            for r in csv.DictReader(f):
+                curves.append({"env": row["env"], "algo": row["algo"], "seed": row["seed"], **r})
+    for name, rows, keys in (
+        ("results.csv", results, RESULT_KEYS),
+        ("curves.csv", curves, list(curves[0]) if curves else []),
+    ):
+        if rows:
+            with open(out / name, "w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+                writer.writeheader()
+                writer.writerows(rows)
+    return results, curves
+
+
+def cmd_run(args) -> None:
+    (args.out / "runs").mkdir(parents=True, exist_ok=True)
+    running: list[subprocess.Popen] = []
+    t0 = time.time()
+    failed = []
+    for seed in args.seeds:
+        for algo in args.algos:
+            while len(running) >= args.jobs:
+                failed += [r for r in running if r.poll() not in (None, 0)]
+                running = [r for r in running if r.poll() is None]
+                time.sleep(2)
+            proc = launch(args.out, args.env, algo, seed, args)
+            if proc is not None:
+                print(
+                    f"[{time.time() - t0:7.0f}s] started {args.env} {algo} seed {seed}", flush=True
+                )
+                running.append(proc)
+    for r in running:
+        if r.wait() != 0:
+            failed.append(r)
+    results, _ = write_tidy(args.out)
+    print(f"{len(results)} finished runs in {args.out}; {len(failed)} failed (see runs/*.log)")
+    if failed:
+        sys.exit(1)
+
+
+def read_csv(path: Path) -> list[dict]:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: run `benchmarks/imitation.py run` first")
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def at_budget(curves: list[dict], budget: int) -> dict[str, list[float]]:
+    """Per algo: each seed's normalized return at its last evaluation <= budget."""
+    last: dict[tuple[str, str], tuple[int, float]] = {}
+    reached: set[tuple[str, str]] = set()
+    for c in curves:
+        key, frames = (c["algo"], c["seed"]), int(c["env_frames"])
+        if frames >= budget:
+            reached.add(key)
+        if frames <= budget and (key not in last or frames > last[key][0]):
+            last[key] = (frames, float(c["normalized_return"]))
+    out: dict[str, list[float]] = {}
+    for (algo, seed), (_, value) in sorted(last.items()):
+        if (algo, seed) in reached:
+            out.setdefault(algo, []).append(value)
+    return out
+
+
+def cmd_report(args) -> None:
+    curves = read_csv(args.out / "curves.csv")
+    results = read_csv(args.out / "results.csv")
+    envs = sorted({c["env"] for c in curves})
+    algos = sorted({c["algo"] for c in curves}, reverse=True)  # lapal before gail
+    budgets = args.budgets or [max(int(c["env_frames"]) for c in curves)]
+    lines = [
+        f"Normalized return (expert = 1, random = 0), mean ± std over seeds (n = seeds), "
+        f"{', '.join(envs)}.",
+        "",
+        "| algo | " + " | ".join(f"{b:,} frames" for b in budgets) + " |",
+        "|---|" + "---|" * len(budgets),
+    ]
+    for algo in algos:
+        cells = []
+        for b in budgets:
+            v = at_budget(curves, b).get(algo, [])
+            sd = statistics.pstdev(v) if len(v) > 1 else 0.0
+            cells.append(f"{statistics.mean(v):.3f} ± {sd:.3f} (n={len(v)})" if v else "-")
+        lines.append(f"| {algo} | " + " | ".join(cells) + " |")
+    walls = [float(r["wall_s"]) for r in results]
+    if walls:
+        lines += [
+            "",
+            f"Runs: {len(results)}, wall time per run {min(walls):.0f}-{max(walls):.0f} s.",
+        ]
+    lines += ["", "Command: `python benchmarks/imitation.py " + " ".join(sys.argv[1:]) + "`", ""]
+    (args.out / "table.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    plot(args.out / "curves.png", curves, envs, algos)
+
+
+def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=110)
+    for algo in algos:
+        by_frames: dict[int, list[float]] = {}
+        for c in curves:
+            if c["algo"] == algo:
+                by_frames.setdefault(int(c["env_frames"]), []).append(float(c["normalized_return"]))
+        xs = sorted(by_frames)
+        m = [statistics.mean(by_frames[x]) for x in xs]
+        s = [statistics.pstdev(by_frames[x]) for x in xs]
+        ax.plot(xs, m, label=f"{algo} (n={len(by_frames[xs[0]])})")
+        ax.fill_between(xs, [a - b for a, b in zip(m, s)], [a + b for a, b in zip(m, s)], alpha=0.2)
+    ax.axhline(1.0, color="k", ls="--", lw=0.8, label="expert")
+    ax.set_title(", ".join(envs))
+    ax.set_xlabel("env frames")
+    ax.set_ylabel("normalized return")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run the (algo, seed) grid on one env")
+    r.add_argument("--env", required=True)
+    r.add_argument("--algos", nargs="+", default=["lapal", "gail"], choices=["lapal", "gail"])
+    r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    r.add_argument("--frames", type=int, required=True, help="env frames per run")
+    r.add_argument("--eval-every", type=int, required=True, help="env frames between evaluations")
+    r.add_argument("--jobs", type=int, default=1, help="runs at a time")
+    r.add_argument("--threads", type=int, default=2, help="torch threads per run")
+    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("overrides", nargs="*", help="key=value options for examples/lapal_sac.py")
+    q = sub.add_parser("report", help="figure and table from <out>/curves.csv")
+    q.add_argument("--out", type=Path, required=True)
+    q.add_argument("--budgets", type=int, nargs="*", default=None)
+    args = p.parse_args(argv)
+    (cmd_run if args.command == "run" else cmd_report)(args)
+
+
+if __name__ == "__main__":
+    main()
