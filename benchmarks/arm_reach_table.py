@@ -17,13 +17,13 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from imitation import write_tidy  # benchmarks/ is on sys.path when this script runs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -50,43 +50,10 @@ def run_one(out: Path, n: int, algo: str, seed: int, args) -> subprocess.Popen |
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
 
 
-def collect(out: Path) -> list[dict]:
-    rows = []
-    for summary in sorted((out / "runs").glob("*/summary.json")):
-        rows.append({**json.loads(summary.read_text()), "run": summary.parent.name})
-    return rows
-
-
-def write_outputs(out: Path, rows: list[dict], args) -> None:
+def write_outputs(out: Path, args) -> None:
+    rows, curves = write_tidy(out)  # results.csv and curves.csv, as benchmarks/imitation.py
     if not rows:
         return
-    keys = [
-        "run",
-        "env",
-        "algo",
-        "seed",
-        "env_frames",
-        "sac_updates",
-        "wall_s",
-        "expert_return",
-        "random_return",
-        "final_return",
-        "normalized_return",
-        "best_normalized_return",
-    ]
-    with open(out / "results.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
-    curves = []
-    for row in rows:
-        with open(out / "runs" / row["run"] / "eval.csv") as f:
-            for r in csv.DictReader(f):
-                curves.append({"env": row["env"], "algo": row["algo"], "seed": row["seed"], **r})
-    with open(out / "curves.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(curves[0]))
-        w.writeheader()
-        w.writerows(curves)
     groups: dict[tuple[str, str], list[float]] = {}
     for row in rows:
         groups.setdefault((row["env"], row["algo"]), []).append(row["normalized_return"])
@@ -176,7 +143,7 @@ def main() -> None:
             running.append(proc)
     for r in running:
         r.wait()
-    write_outputs(args.out, collect(args.out), args)
+    write_outputs(args.out, args)
 
 
 if __name__ == "__main__":

@@ -65,7 +65,7 @@ from torchrl.envs import DoubleToFloat, GymEnv, GymWrapper, ParallelEnv, SerialE
 from torchrl.objectives import SACLoss
 
 from torchrl_lapal import ActionCVAE, Discriminator, LatentActionTransform
-from torchrl_lapal.data import UniformStorageSampler
+from torchrl_lapal.data import TRANSITION_KEYS, UniformStorageSampler
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.objectives import FastSACLoss
 from torchrl_lapal.trainers import (
@@ -89,14 +89,7 @@ LATENT_DIM = 4
 NUM_ENVS = 8
 WARM_FRAMES = [1024]  # frames stored before a loop's clock starts (--quick lowers it)
 RUN: dict = {"device": torch.device("cpu"), "compile_mode": None}  # set from the command line
-STORED_KEYS = [
-    "observation",
-    "action",
-    ("next", "observation"),
-    ("next", "reward"),
-    ("next", "done"),
-    ("next", "terminated"),
-]
+STORED_KEYS = list(TRANSITION_KEYS)
 
 
 def has_sb3() -> bool:

@@ -23,7 +23,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -35,6 +35,7 @@ from tqdm.auto import tqdm
 
 from torchrl_lapal import ActionCVAE, Discriminator, LatentActionTransform
 from torchrl_lapal.data import (
+    TRANSITION_KEYS,
     UniformStorageSampler,
     collect_demonstrations,
     episode_returns,
@@ -58,74 +59,74 @@ from torchrl_lapal.trainers import (
     save_checkpoint,
     train_cvae,
 )
-from torchrl_lapal.utils import apply_overrides, config_help
+from torchrl_lapal.utils import option, run_cli
 from torchrl_lapal.viz import plot_learning_curve
-
-
-def opt(default, help: str):
-    return field(default=default, metadata={"help": help})
 
 
 @dataclass
 class Config:
-    algo: str = opt("lapal", "lapal (task-agnostic, frozen CVAE) or gail (no latent space)")
-    env_reward: bool = opt(
+    algo: str = option("lapal", "lapal (task-agnostic, frozen CVAE) or gail (no latent space)")
+    env_reward: bool = option(
         False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
     )
-    env: str = opt("ArmReach", "ArmReach, ArmReach-<N> or a gymnasium id such as HalfCheetah-v5")
-    num_joints: int = opt(10, "ArmReach joints when env=ArmReach")
-    env_kwargs: str = opt("{}", "JSON dict of extra env constructor arguments")
-    expert_path: str | None = opt(None, "expert policy file (save_policy) for non-ArmReach envs")
-    seed: int = opt(0, "seed of torch, envs and demos")
-    device: str = opt("cpu", "torch device of networks, replay storage and sampling (cpu, cuda)")
-    sac_loss: str = opt(
+    env: str = option("ArmReach", "ArmReach, ArmReach-<N> or a gymnasium id such as HalfCheetah-v5")
+    num_joints: int = option(10, "ArmReach joints when env=ArmReach")
+    env_kwargs: str = option("{}", "JSON dict of extra env constructor arguments")
+    expert_path: str | None = option(None, "expert policy file (save_policy) for non-ArmReach envs")
+    seed: int = option(0, "seed of torch, envs and demos")
+    device: str = option("cpu", "torch device of networks, replay storage and sampling (cpu, cuda)")
+    sac_loss: str = option(
         "fast", "fast (FastSACLoss, batched critics) or torchrl (torchrl.objectives.SACLoss)"
     )
-    compile: str = opt("auto", "compile the whole SAC step: auto (fall back to eager), true, false")
-    compile_mode: str | None = opt(
+    compile: str = option(
+        "auto", "compile the whole SAC step: auto (fall back to eager), true, false"
+    )
+    compile_mode: str | None = option(
         None, "torch.compile mode, e.g. reduce-overhead (CUDA graphs on a GPU)"
     )
-    threads: int = opt(2, "torch CPU threads")
-    num_demos: int = opt(64, "expert episodes")
-    demos_path: str | None = opt(
+    threads: int = option(2, "torch CPU threads")
+    num_demos: int = option(64, "expert episodes")
+    demos_path: str | None = option(
         None, "demonstrations folder, loaded if it exists, else written (default <run>/demos)"
     )
-    demo_noise: float = opt(
+    demo_noise: float = option(
         0.03, "ArmReach demonstrator's task-space noise (fraction of reach per step)"
     )
-    max_episode_steps: int = opt(1000, "rollout cap for demos and evaluation")
-    total_frames: int = opt(30_000, "env frames of adversarial training")
-    num_envs: int = opt(8, "envs stepped together by the collector")
-    frames_per_batch: int = opt(64, "frames per collector batch")
-    utd: float = opt(1.0, "SAC updates per env frame")
-    init_random_frames: int = opt(2_000, "uniform random (latent) actions before the policy acts")
-    batch_size: int = opt(256, "SAC and discriminator batch size")
-    buffer_size: int = opt(1_000_000, "agent replay buffer capacity")
-    gamma: float = opt(0.99, "discount")
-    tau: float = opt(0.005, "target network soft-update rate")
-    lr: float = opt(3e-4, "actor, critic and alpha learning rate")
-    alpha_init: float = opt(0.05, "initial SAC entropy coefficient (tuned automatically after)")
-    actor_cells: tuple[int, ...] = opt((256, 256, 256), "actor hidden sizes (paper)")
-    critic_cells: tuple[int, ...] = opt((256, 256), "critic hidden sizes (paper)")
-    latent_dim: int = opt(4, "latent action dimension (paper: 4)")
-    cvae_iterations: int = opt(4_000, "CVAE pre-training steps (authors: 100k on MuJoCo)")
-    cvae_beta: float = opt(1e-3, "KL weight of the CVAE")
-    cvae_lr: float = opt(3e-4, "CVAE learning rate")
-    disc_lr: float = opt(3e-4, "discriminator learning rate (paper: 3e-5 over 6M frames)")
-    disc_every_frames: int = opt(4, "env frames per discriminator update (paper: 256)")
-    reward_form: str = opt(
+    max_episode_steps: int = option(1000, "rollout cap for demos and evaluation")
+    total_frames: int = option(30_000, "env frames of adversarial training")
+    num_envs: int = option(8, "envs stepped together by the collector")
+    frames_per_batch: int = option(64, "frames per collector batch")
+    utd: float = option(1.0, "SAC updates per env frame")
+    init_random_frames: int = option(
+        2_000, "uniform random (latent) actions before the policy acts"
+    )
+    batch_size: int = option(256, "SAC and discriminator batch size")
+    buffer_size: int = option(1_000_000, "agent replay buffer capacity")
+    gamma: float = option(0.99, "discount")
+    tau: float = option(0.005, "target network soft-update rate")
+    lr: float = option(3e-4, "actor, critic and alpha learning rate")
+    alpha_init: float = option(0.05, "initial SAC entropy coefficient (tuned automatically after)")
+    actor_cells: tuple[int, ...] = option((256, 256, 256), "actor hidden sizes (paper)")
+    critic_cells: tuple[int, ...] = option((256, 256), "critic hidden sizes (paper)")
+    latent_dim: int = option(4, "latent action dimension (paper: 4)")
+    cvae_iterations: int = option(4_000, "CVAE pre-training steps (authors: 100k on MuJoCo)")
+    cvae_beta: float = option(1e-3, "KL weight of the CVAE")
+    cvae_lr: float = option(3e-4, "CVAE learning rate")
+    disc_lr: float = option(3e-4, "discriminator learning rate (paper: 3e-5 over 6M frames)")
+    disc_every_frames: int = option(4, "env frames per discriminator update (paper: 256)")
+    reward_form: str = option(
         "log_d", "log_d (log D, authors' configs), gail (-log(1-D)) or airl (logit)"
     )
-    gradient_penalty: float = opt(0.0, "discriminator gradient-penalty weight")
-    spectral_norm: bool = opt(False, "spectral norm on the discriminator")
-    eval_every_frames: int = opt(5_000, "env frames between evaluations")
-    eval_episodes: int = opt(32, "deterministic episodes per evaluation")
-    logger: str = opt("csv", "csv, wandb or none")
-    wandb_mode: str = opt("offline", "offline or online (logger=wandb)")
-    run_dir: str = opt("runs", "parent folder of run folders")
-    exp_name: str | None = opt(None, "run folder name (default <env>__<algo>__<seed>__<time>)")
-    resume: bool = opt(False, "continue <run_dir>/<exp_name> from its checkpoint.pt")
-    progress: bool = opt(True, "progress bars")
+    gradient_penalty: float = option(0.0, "discriminator gradient-penalty weight")
+    spectral_norm: bool = option(False, "spectral norm on the discriminator")
+    eval_every_frames: int = option(5_000, "env frames between evaluations")
+    eval_episodes: int = option(32, "deterministic episodes per evaluation")
+    logger: str = option("csv", "csv, wandb or none")
+    wandb_mode: str = option("offline", "offline or online (logger=wandb)")
+    run_dir: str = option("runs", "parent folder of run folders")
+    exp_name: str | None = option(None, "run folder name (default <env>__<algo>__<seed>__<time>)")
+    resume: bool = option(False, "continue <run_dir>/<exp_name> from its checkpoint.pt")
+    progress: bool = option(True, "progress bars")
 
 
 def main(cfg: Config) -> dict:
@@ -297,14 +298,7 @@ def main(cfg: Config) -> dict:
         storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
     )
     # Only what the updates read is stored (a shorter gather per sample).
-    stored_keys = [
-        "observation",
-        "action",
-        ("next", "observation"),
-        ("next", "reward"),
-        ("next", "done"),
-        ("next", "terminated"),
-    ]
+    stored_keys = list(TRANSITION_KEYS)
     if cvae is not None:
         stored_keys += [("next", "env_action"), "latent_action"]
     step = ImitationStep(
@@ -423,7 +417,4 @@ def log(logger, metrics: dict, step: int) -> None:
 
 
 if __name__ == "__main__":
-    if any(a in ("-h", "--help") for a in sys.argv[1:]):
-        print(__doc__ + "\nOptions (key=value):\n" + config_help(Config()))
-        sys.exit(0)
-    main(apply_overrides(Config(), sys.argv[1:]))
+    run_cli(Config(), main, __doc__, sys.argv[1:])

@@ -26,7 +26,7 @@ import dataclasses
 import json
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -38,29 +38,25 @@ from torchrl_lapal.data import (
     save_demonstrations,
 )
 from torchrl_lapal.trainers import make_base_env
-from torchrl_lapal.utils import apply_overrides, config_help
+from torchrl_lapal.utils import option, run_cli
 
 FIXED_HORIZON_KWARGS = {"terminate_when_unhealthy": False}
 TERMINATING_ENVS = ("Walker2d", "Ant", "Humanoid", "Hopper")
 
 
-def opt(default, help: str):
-    return field(default=default, metadata={"help": help})
-
-
 @dataclass
 class Config:
-    env: str = opt("HalfCheetah-v5", "gymnasium env id")
-    env_kwargs: str | None = opt(
+    env: str = option("HalfCheetah-v5", "gymnasium env id")
+    env_kwargs: str | None = option(
         None, "JSON gymnasium.make kwargs (default: terminate_when_unhealthy=false where it exists)"
     )
-    expert_path: str | None = opt(None, "expert policy (default experts/<env>/expert)")
-    num_demos: int = opt(64, "deterministic expert episodes")
-    seed: int = opt(0, "seed of the envs' initial states")
-    num_envs: int = opt(8, "envs stepped together")
-    max_steps: int = opt(1000, "episode length cap")
-    out_dir: str | None = opt(None, "output folder (default demos/<env>)")
-    threads: int = opt(2, "torch CPU threads")
+    expert_path: str | None = option(None, "expert policy (default experts/<env>/expert)")
+    num_demos: int = option(64, "deterministic expert episodes")
+    seed: int = option(0, "seed of the envs' initial states")
+    num_envs: int = option(8, "envs stepped together")
+    max_steps: int = option(1000, "episode length cap")
+    out_dir: str | None = option(None, "output folder (default demos/<env>)")
+    threads: int = option(2, "torch CPU threads")
 
 
 def default_env_kwargs(env: str) -> dict:
@@ -108,7 +104,4 @@ def main(cfg: Config) -> dict:
 
 
 if __name__ == "__main__":
-    if any(a in ("-h", "--help") for a in sys.argv[1:]):
-        print(__doc__ + "\nOptions (key=value):\n" + config_help(Config()))
-        sys.exit(0)
-    main(apply_overrides(Config(), sys.argv[1:]))
+    run_cli(Config(), main, __doc__, sys.argv[1:])

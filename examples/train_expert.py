@@ -30,7 +30,7 @@ import json
 import shlex
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -38,7 +38,7 @@ from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from tqdm.auto import tqdm
 
-from torchrl_lapal.data import UniformStorageSampler, load_policy, save_policy
+from torchrl_lapal.data import TRANSITION_KEYS, UniformStorageSampler, load_policy, save_policy
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.objectives import FastSACLoss
 from torchrl_lapal.trainers import (
@@ -50,44 +50,40 @@ from torchrl_lapal.trainers import (
     make_base_env,
     save_checkpoint,
 )
-from torchrl_lapal.utils import apply_overrides, config_help
+from torchrl_lapal.utils import option, run_cli
 from torchrl_lapal.viz import plot_learning_curve
-
-
-def opt(default, help: str):
-    return field(default=default, metadata={"help": help})
 
 
 @dataclass
 class Config:
-    env: str = opt("HalfCheetah-v5", "gymnasium env id")
-    env_kwargs: str = opt("{}", "JSON dict of gymnasium.make keyword arguments")
-    seed: int = opt(0, "seed of torch and the envs")
-    device: str = opt("cpu", "torch device of networks, replay storage and sampling")
-    threads: int = opt(2, "torch CPU threads")
-    total_frames: int = opt(3_000_000, "env frames (the issue's cap per expert)")
-    target_return: float | None = opt(
+    env: str = option("HalfCheetah-v5", "gymnasium env id")
+    env_kwargs: str = option("{}", "JSON dict of gymnasium.make keyword arguments")
+    seed: int = option(0, "seed of torch and the envs")
+    device: str = option("cpu", "torch device of networks, replay storage and sampling")
+    threads: int = option(2, "torch CPU threads")
+    total_frames: int = option(3_000_000, "env frames (the issue's cap per expert)")
+    target_return: float | None = option(
         None, "stop early once an evaluation's mean return reaches this"
     )
-    num_envs: int = opt(1, "envs stepped together")
-    frames_per_batch: int = opt(1000, "frames per collector batch")
-    utd: float = opt(1.0, "SAC updates per env frame")
-    init_random_frames: int = opt(10_000, "uniform random actions before the policy acts")
-    batch_size: int = opt(256, "SAC batch size")
-    buffer_size: int = opt(1_000_000, "replay capacity")
-    gamma: float = opt(0.99, "discount")
-    tau: float = opt(0.005, "target soft-update rate")
-    lr: float = opt(3e-4, "actor, critic and alpha learning rate")
-    alpha_init: float = opt(1.0, "initial entropy coefficient (tuned automatically)")
-    cells: tuple[int, ...] = opt((256, 256), "actor and critic hidden sizes")
-    compile: str = opt("auto", "compile the SAC step: auto, true or false")
-    eval_every_frames: int = opt(20_000, "env frames between evaluations")
-    eval_episodes: int = opt(5, "deterministic episodes per evaluation")
-    final_episodes: int = opt(16, "deterministic episodes of the final evaluation")
-    max_episode_steps: int = opt(1000, "evaluation episode cap")
-    out_dir: str | None = opt(None, "output folder (default experts/<env>)")
-    resume: bool = opt(False, "continue out_dir from its checkpoint.pt")
-    progress: bool = opt(True, "progress bar")
+    num_envs: int = option(1, "envs stepped together")
+    frames_per_batch: int = option(1000, "frames per collector batch")
+    utd: float = option(1.0, "SAC updates per env frame")
+    init_random_frames: int = option(10_000, "uniform random actions before the policy acts")
+    batch_size: int = option(256, "SAC batch size")
+    buffer_size: int = option(1_000_000, "replay capacity")
+    gamma: float = option(0.99, "discount")
+    tau: float = option(0.005, "target soft-update rate")
+    lr: float = option(3e-4, "actor, critic and alpha learning rate")
+    alpha_init: float = option(1.0, "initial entropy coefficient (tuned automatically)")
+    cells: tuple[int, ...] = option((256, 256), "actor and critic hidden sizes")
+    compile: str = option("auto", "compile the SAC step: auto, true or false")
+    eval_every_frames: int = option(20_000, "env frames between evaluations")
+    eval_episodes: int = option(5, "deterministic episodes per evaluation")
+    final_episodes: int = option(16, "deterministic episodes of the final evaluation")
+    max_episode_steps: int = option(1000, "evaluation episode cap")
+    out_dir: str | None = option(None, "output folder (default experts/<env>)")
+    resume: bool = option(False, "continue out_dir from its checkpoint.pt")
+    progress: bool = option(True, "progress bar")
 
 
 def main(cfg: Config) -> dict:
@@ -132,8 +128,6 @@ def main(cfg: Config) -> dict:
     replay = TensorDictReplayBuffer(
         storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
     )
-    keys = ["observation", "action", ("next", "observation"), ("next", "reward")]
-    keys += [("next", "done"), ("next", "terminated")]
     step = ImitationStep(sac_step, UniformStorageSampler(replay, cfg.batch_size).sample)
     # A resumed run refills its (unsaved) buffer with the current policy before updating.
     learning_starts = frames + (cfg.init_random_frames if ckpt is None else 10 * cfg.batch_size)
@@ -150,7 +144,7 @@ def main(cfg: Config) -> dict:
     t_train, credit, reached = time.time(), 0.0, False
     eval_kw = {"num_episodes": cfg.eval_episodes, "max_steps": cfg.max_episode_steps}
     for data in collector if frames < cfg.total_frames else ():
-        replay.extend(data.reshape(-1).select(*keys))
+        replay.extend(data.reshape(-1).select(*TRANSITION_KEYS))
         frames += data.numel()
         bar.update(data.numel())
         if frames >= learning_starts:
@@ -229,7 +223,4 @@ def main(cfg: Config) -> dict:
 
 
 if __name__ == "__main__":
-    if any(a in ("-h", "--help") for a in sys.argv[1:]):
-        print(__doc__ + "\nOptions (key=value):\n" + config_help(Config()))
-        sys.exit(0)
-    main(apply_overrides(Config(), sys.argv[1:]))
+    run_cli(Config(), main, __doc__, sys.argv[1:])

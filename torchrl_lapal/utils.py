@@ -8,7 +8,7 @@ import typing
 from collections.abc import Sequence
 from typing import Any, TypeVar
 
-__all__ = ["apply_overrides", "config_help"]
+__all__ = ["apply_overrides", "config_help", "option", "run_cli"]
 
 T = TypeVar("T")
 
@@ -78,3 +78,16 @@ def config_help(config: Any) -> str:
     for f in dataclasses.fields(config):
         lines.append(f"  {f.name}={getattr(config, f.name)!r}  {f.metadata.get('help', '')}")
     return "\n".join(lines)
+
+
+def option(default: Any, help: str) -> Any:
+    """A dataclass field with a default and the ``help`` text :func:`config_help` prints."""
+    return dataclasses.field(default=default, metadata={"help": help})
+
+
+def run_cli(config: Any, main: Any, doc: str | None, argv: Sequence[str]) -> Any:
+    """``--help`` prints ``doc`` and every option; else ``main(config with key=value overrides)``."""
+    if any(a in ("-h", "--help") for a in argv):
+        print((doc or "") + "\nOptions (key=value):\n" + config_help(config))
+        raise SystemExit(0)
+    return main(apply_overrides(config, list(argv)))

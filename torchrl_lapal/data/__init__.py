@@ -1,6 +1,7 @@
 """Expert data (demonstrations on disk, expert policy files) and fast replay sampling."""
 
 from torchrl_lapal.data.demonstrations import (
+    TRANSITION_KEYS,
     DemonstrationError,
     collect_demonstrations,
     episode_returns,
@@ -11,6 +12,7 @@ from torchrl_lapal.data.policies import load_policy, save_policy
 from torchrl_lapal.data.sampling import UniformStorageSampler
 
 __all__ = [
+    "TRANSITION_KEYS",
     "DemonstrationError",
     "UniformStorageSampler",
     "collect_demonstrations",

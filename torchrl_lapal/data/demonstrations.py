@@ -23,15 +23,16 @@ __all__ = [
 FORMAT_VERSION = 1
 _METADATA = "demonstrations.json"
 _DATA = "data"
-REQUIRED_KEYS = (
+# What one transition holds for SAC and the discriminator; replay buffers store these.
+TRANSITION_KEYS = (
     "observation",
     "action",
     ("next", "observation"),
     ("next", "reward"),
     ("next", "done"),
     ("next", "terminated"),
-    "episode",
 )
+REQUIRED_KEYS = (*TRANSITION_KEYS, "episode")
 
 
 class DemonstrationError(ValueError):
@@ -90,7 +91,7 @@ def collect_demonstrations(
                 episodes.append(data[i, :length])
                 if len(episodes) == num_episodes:
                     break
-    keep = list(REQUIRED_KEYS[:-1])
+    keep = list(TRANSITION_KEYS)
     out = []
     for idx, ep in enumerate(episodes):
         ep = ep.select(*keep, strict=True)

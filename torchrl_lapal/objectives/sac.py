@@ -367,6 +367,14 @@ class FastSACLoss(SACLoss):
         loss_alpha = (-log_alpha * (log_prob.detach() + self.target_entropy)).mean()
         return loss_actor, loss_qvalue, loss_alpha, alpha, -log_prob.detach().mean()
 
+    def draw_noise(self, observation: Tensor) -> tuple[Tensor, Tensor]:
+        """Standard-normal noise for the next and the current action, in ``SACLoss``'s draw order."""
+        shape = (*observation.shape[:-1], self._action_dim)
+        device, dtype = observation.device, observation.dtype
+        return torch.randn(shape, device=device, dtype=dtype), torch.randn(
+            shape, device=device, dtype=dtype
+        )
+
     def batch_tensors(self, tensordict: TensorDictBase) -> tuple[Tensor, ...]:
         """``(observation, action, reward, next_observation, terminated)`` read with the loss's keys."""
         keys = self.tensor_keys
@@ -380,10 +388,8 @@ class FastSACLoss(SACLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs, action, reward, next_obs, terminated = self.batch_tensors(tensordict)
-        shape = (*obs.shape[:-1], self._action_dim)
         # Drawn in SACLoss's order (next action first), so equal seeds give equal samples.
-        next_noise = torch.randn(shape, device=obs.device, dtype=obs.dtype)
-        noise = torch.randn(shape, device=obs.device, dtype=obs.dtype)
+        next_noise, noise = self.draw_noise(obs)
         loss_actor, loss_qvalue, loss_alpha, alpha, entropy = self.functional_losses(
             self._actor_params(),
             self._critic_params(),

@@ -243,10 +243,7 @@ class SACUpdater:
         reward_inputs = None
         if self.reward_fn is not None:
             reward_inputs = tuple(batch.get(k) for k in self.reward_keys)
-        obs = tensors[0]
-        shape = (*obs.shape[:-1], loss._action_dim)
-        next_noise = torch.randn(shape, device=obs.device, dtype=obs.dtype)
-        noise = torch.randn(shape, device=obs.device, dtype=obs.dtype)
+        next_noise, noise = loss.draw_noise(tensors[0])
         args = (
             params,
             exp_avg,
