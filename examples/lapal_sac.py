@@ -4,6 +4,7 @@ Usage::
 
     python examples/lapal_sac.py                      # task-agnostic LAPAL on ArmReach (10 joints)
     python examples/lapal_sac.py algo=gail seed=1     # the GAIL baseline on identical code
+    python examples/lapal_sac.py mode=task_aware      # task-aware LAPAL (encoder and decoder train)
     python examples/lapal_sac.py env=ArmReach-30 total_frames=60000 latent_dim=2
     python examples/lapal_sac.py env=HalfCheetah-v5 expert_path=experts/halfcheetah
     python examples/lapal_sac.py --help               # every option with its default
@@ -43,11 +44,11 @@ from torchrl_lapal.data import (
     save_demonstrations,
 )
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
-from torchrl_lapal.objectives import FastSACLoss
 from torchrl_lapal.trainers import (
     EvalCurve,
     ImitationStep,
     SACUpdater,
+    check_mode,
     evaluate_policy,
     is_arm_reach,
     load_checkpoint,
@@ -55,6 +56,7 @@ from torchrl_lapal.trainers import (
     make_base_env,
     make_expert_policy,
     make_logger,
+    make_sac_loss,
     random_policy,
     save_checkpoint,
     train_cvae,
@@ -65,7 +67,17 @@ from torchrl_lapal.viz import plot_learning_curve
 
 @dataclass
 class Config:
-    algo: str = option("lapal", "lapal (task-agnostic, frozen CVAE) or gail (no latent space)")
+    algo: str = option("lapal", "lapal (latent actions, see mode) or gail (no latent space)")
+    mode: str = option(
+        "task_agnostic",
+        "LAPAL mode: task_agnostic (frozen CVAE) or task_aware (encoder trained with the "
+        "discriminator, decoder with the policy, critic on env actions)",
+    )
+    consistency_weight: float = option(
+        1.0, "task-aware: weight of the encoder/decoder expert-reconstruction terms (0: none)"
+    )
+    encoder_lr: float | None = option(None, "task-aware: encoder learning rate (default disc_lr)")
+    decoder_lr: float | None = option(None, "task-aware: decoder learning rate (default lr)")
     env_reward: bool = option(
         False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
     )
@@ -132,6 +144,13 @@ class Config:
 def main(cfg: Config) -> dict:
     if cfg.algo not in ("lapal", "gail"):
         raise ValueError(f"algo must be 'lapal' or 'gail', got {cfg.algo!r}")
+    check_mode(cfg.mode)
+    task_aware = cfg.algo == "lapal" and cfg.mode == "task_aware"
+    if cfg.algo == "gail" and cfg.mode != "task_agnostic":
+        raise ValueError("mode applies to algo=lapal only (GAIL has no latent space)")
+    if task_aware and cfg.sac_loss != "fast":
+        raise ValueError("mode=task_aware needs sac_loss=fast (TaskAwareSACLoss)")
+    label = "lapal_task_aware" if task_aware else cfg.algo
     if cfg.sac_loss not in ("fast", "torchrl"):
         raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {cfg.sac_loss!r}")
     compile_flags = {"auto": "auto", "true": True, "false": False}
@@ -142,7 +161,7 @@ def main(cfg: Config) -> dict:
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     t_start = time.time()
-    name = cfg.exp_name or f"{cfg.env}__{cfg.algo}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    name = cfg.exp_name or f"{cfg.env}__{label}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     run = Path(cfg.run_dir) / name
     if cfg.resume and not (run / "checkpoint.pt").is_file():
         raise FileNotFoundError(
@@ -205,7 +224,7 @@ def main(cfg: Config) -> dict:
         f"random {curve.random_return:.2f}"
     )
 
-    # ---- latent action space (LAPAL): pre-train the CVAE, then freeze it --------------
+    # ---- latent action space (LAPAL): pre-train the CVAE (then freeze it, task-agnostic) --
     cvae = None
     # A resumed run draws new episodes: its collection env is seeded past the first run's.
     collect_env = make_base_env(
@@ -238,20 +257,29 @@ def main(cfg: Config) -> dict:
             )
             log(logger, {f"cvae/{k}": v for k, v in metrics.items()}, 0)
             print(f"[{name}] CVAE reconstruction MSE {metrics['reconstruction_mse']:.5f}")
-        cvae.eval().requires_grad_(False)
+        cvae.eval().requires_grad_(task_aware)
         collect_env = TransformedEnv(collect_env, LatentActionTransform(cvae))
         eval_env = TransformedEnv(eval_base, LatentActionTransform(cvae))
     policy_spec = collect_env.action_spec[(0,) * (collect_env.action_spec.ndim - 1)]
 
     # ---- SAC in the (latent) action space, discriminator and relabelling ------------------
     actor = make_sac_actor(obs_dim, policy_spec, num_cells=cfg.actor_cells).to(cfg.device)
-    critic = make_sac_critic(obs_dim, policy_spec.shape[-1], num_cells=cfg.critic_cells).to(
-        cfg.device
-    )
+    # Task-aware: the critic reads env actions (the decoder moves; see TaskAwareSACLoss).
+    critic_action_dim = action_spec.shape[-1] if task_aware else policy_spec.shape[-1]
+    critic = make_sac_critic(obs_dim, critic_action_dim, num_cells=cfg.critic_cells).to(cfg.device)
     fast = cfg.sac_loss == "fast"
-    sac = (FastSACLoss if fast else SACLoss)(
-        actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=policy_spec
-    )
+    sac_kw = {"num_qvalue_nets": 2, "alpha_init": cfg.alpha_init, "action_spec": policy_spec}
+    if fast:
+        sac = make_sac_loss(
+            actor,
+            critic,
+            cvae=cvae,
+            mode=cfg.mode,
+            consistency_weight=cfg.consistency_weight,
+            **sac_kw,
+        )
+    else:
+        sac = SACLoss(actor, critic, **sac_kw)
     sac.make_value_estimator(gamma=cfg.gamma)
     disc = Discriminator(
         obs_dim,
@@ -262,6 +290,10 @@ def main(cfg: Config) -> dict:
         disc,
         demos,
         cvae=cvae,
+        mode=cfg.mode,
+        encoder_lr=cfg.encoder_lr,
+        consistency_weight=cfg.consistency_weight,
+        consistency_beta=cfg.cvae_beta,
         reward_form=cfg.reward_form,
         lr=cfg.disc_lr,
         update_every_frames=cfg.disc_every_frames,
@@ -274,9 +306,13 @@ def main(cfg: Config) -> dict:
     # Fast path: the current discriminator's reward is computed inside the (compiled) SAC
     # step; the frozen encoder's latent of each transition is computed once, at collection.
     relabel_inside = fast and not cfg.env_reward
+    lr: float | dict[str, float] = cfg.lr
+    if task_aware:  # the decoder is a fourth parameter group of the generator step
+        lr = {"actor": cfg.lr, "critic": cfg.lr, "alpha": cfg.lr}
+        lr["decoder"] = cfg.lr if cfg.decoder_lr is None else cfg.decoder_lr
     sac_step = SACUpdater(
         sac,
-        lr=cfg.lr,
+        lr=lr,
         tau=cfg.tau,
         compile=compile_flags[str(cfg.compile).lower()] if fast else False,
         compile_mode=cfg.compile_mode,
@@ -300,11 +336,17 @@ def main(cfg: Config) -> dict:
     # Only what the updates read is stored (a shorter gather per sample).
     stored_keys = list(TRANSITION_KEYS)
     if cvae is not None:
-        stored_keys += [("next", "env_action"), "latent_action"]
+        stored_keys.append(("next", "env_action"))
+    if updater.encode is not None:
+        stored_keys.append("latent_action")
     step = ImitationStep(
         sac_step,
         UniformStorageSampler(replay, cfg.batch_size).sample if fast else replay.sample,
         None if cfg.env_reward else updater,
+        # Task-aware: expert pairs for the decoder's consistency term.
+        expert_sample=updater.expert_buffer.sample
+        if task_aware and cfg.consistency_weight > 0
+        else None,
     )
     # A resumed run refills its (unsaved) buffer with the current policy before updating.
     learning_starts = frames + cfg.init_random_frames
@@ -326,7 +368,7 @@ def main(cfg: Config) -> dict:
     bar = tqdm(
         total=cfg.total_frames,
         initial=frames,
-        desc=f"{cfg.algo} SAC",
+        desc=f"{label} SAC",
         disable=not cfg.progress,
         mininterval=1.0,
     )
@@ -334,7 +376,7 @@ def main(cfg: Config) -> dict:
     losses = None
     for data in collector if collector is not None else ():
         data = data.reshape(-1)
-        if updater.encode is not None:  # frozen encoder: encode each transition once
+        if updater.encode is not None:  # task-agnostic: encode each transition once
             data = updater.encode(data)
         replay.extend(data.select(*stored_keys))
         frames += data.numel()
@@ -386,7 +428,8 @@ def main(cfg: Config) -> dict:
     # ---- summary ----------------------------------------------------------------------------
     final = curve.rows[-1][1]
     summary = {
-        "algo": cfg.algo,
+        "algo": label,
+        "mode": cfg.mode if cfg.algo == "lapal" else None,
         "env": cfg.env,
         "seed": cfg.seed,
         "env_frames": frames,

@@ -12,6 +12,7 @@ from torchrl_lapal.objectives import (
     CVAELoss,
     DiscriminatorLoss,
     FastSACLoss,
+    TaskAwareSACLoss,
     logits_to_reward,
 )
 
@@ -28,5 +29,6 @@ __all__ = [
     "DiscriminatorReward",
     "FastSACLoss",
     "LatentActionTransform",
+    "TaskAwareSACLoss",
     "logits_to_reward",
 ]

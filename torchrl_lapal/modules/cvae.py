@@ -123,18 +123,40 @@ class ActionCVAE(nn.Module):
         mean, _ = self.posterior(observation, action)
         return self.squash(mean)
 
-    def decode(self, observation: torch.Tensor, latent_action: torch.Tensor) -> torch.Tensor:
-        """Action ``h(s, z)`` inside the action bounds."""
-        out = self.decoder(torch.cat([self._cast(observation), self._cast(latent_action)], -1))
+    def decode(
+        self,
+        observation: torch.Tensor,
+        latent_action: torch.Tensor,
+        *,
+        detach_decoder: bool = False,
+    ) -> torch.Tensor:
+        """Action ``h(s, z)`` inside the action bounds.
+
+        With ``detach_decoder=True`` the decoder's parameters act as constants: the
+        gradient still flows to ``latent_action`` (and whatever produced it, such as
+        the encoder) but never reaches the decoder.
+        """
+        x = torch.cat([self._cast(observation), self._cast(latent_action)], -1)
+        if detach_decoder:
+            frozen = {k: v.detach() for k, v in self.decoder.named_parameters()}
+            out = torch.func.functional_call(self.decoder, frozen, (x,))
+        else:
+            out = self.decoder(x)
         return self.action_loc + self.action_scale * torch.tanh(out)
+
+    def sample_latent(
+        self, observation: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Reparameterised latent ``b * tanh(mean + std * eps)`` with the posterior's ``(mean, std)``."""
+        mean, std = self.posterior(observation, action)
+        return self.squash(mean + std * torch.randn_like(std)), mean, std
 
     def forward(
         self, observation: torch.Tensor, action: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Reparameterised pass: returns ``(reconstruction, mean, std)`` of the posterior."""
-        mean, std = self.posterior(observation, action)
-        u = mean + std * torch.randn_like(std)
-        return self.decode(observation, self.squash(u)), mean, std
+        latent, mean, std = self.sample_latent(observation, action)
+        return self.decode(observation, latent), mean, std
 
     def encoder_module(
         self,

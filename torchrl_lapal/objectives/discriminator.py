@@ -12,6 +12,7 @@ from torchrl.objectives import LossModule
 
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.discriminator import Discriminator
+from torchrl_lapal.objectives.cvae import gaussian_kl
 
 __all__ = ["DiscriminatorLoss"]
 
@@ -35,6 +36,19 @@ class DiscriminatorLoss(LossModule):
     paper eq. 8) the gradient reaches the encoder as well. Without an encoder
     (GAIL) the discriminator classifies :math:`(s, a)` directly.
 
+    Task-aware runs can add an encoder consistency term on the expert pairs,
+    with the decoder held fixed (its mirror image trains the decoder in
+    :class:`~torchrl_lapal.objectives.TaskAwareSACLoss`):
+
+    .. math::
+        \mathcal L_g = \lambda \left(\mathbb E_E \lVert h(s, \bar a_\epsilon) - a \rVert^2
+                      + \beta\, D_{KL}\!\left[\mathcal N(\mu, \sigma^2) \,\Vert\, \mathcal N(0, I)\right]\right),
+        \qquad \bar a_\epsilon = b \tanh(\mu + \sigma \epsilon)
+
+    the CVAE loss of pre-training, so the moving encoder keeps producing latents the
+    decoder maps back to the expert's actions. It is reported as
+    ``loss_encoder_consistency``.
+
     Args:
         discriminator (Discriminator): the classifier network.
 
@@ -44,6 +58,9 @@ class DiscriminatorLoss(LossModule):
         train_encoder (bool, optional): let the gradient reach the encoder. Defaults to ``False``.
         gradient_penalty (float, optional): weight of the gradient penalty. Defaults to ``0``.
         gradient_penalty_target (float, optional): target gradient norm ``c``. Defaults to ``1``.
+        consistency_weight (float, optional): weight :math:`\lambda` of the encoder
+            consistency term; needs ``train_encoder=True``. Defaults to ``0``.
+        consistency_beta (float, optional): KL weight :math:`\beta` inside it. Defaults to ``1e-3``.
 
     Attributes:
         tensor_keys: ``expert_observation``, ``expert_action``, ``agent_observation``,
@@ -91,10 +108,18 @@ class DiscriminatorLoss(LossModule):
         train_encoder: bool = False,
         gradient_penalty: float = 0.0,
         gradient_penalty_target: float = 1.0,
+        consistency_weight: float = 0.0,
+        consistency_beta: float = 1e-3,
     ) -> None:
         super().__init__()
         if train_encoder and action_encoder is None:
             raise ValueError("train_encoder=True needs an action_encoder")
+        if consistency_weight < 0 or consistency_beta < 0:
+            raise ValueError("consistency_weight and consistency_beta must be >= 0")
+        if consistency_weight > 0 and not train_encoder:
+            raise ValueError(
+                "consistency_weight > 0 trains the encoder: it needs train_encoder=True"
+            )
         if gradient_penalty < 0:
             raise ValueError(f"gradient_penalty must be >= 0, got {gradient_penalty}")
         self.discriminator = discriminator
@@ -102,6 +127,8 @@ class DiscriminatorLoss(LossModule):
         self.train_encoder = train_encoder
         self.gradient_penalty = gradient_penalty
         self.gradient_penalty_target = gradient_penalty_target
+        self.consistency_weight = float(consistency_weight)
+        self.consistency_beta = float(consistency_beta)
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass
@@ -117,7 +144,8 @@ class DiscriminatorLoss(LossModule):
         keys = self.tensor_keys
         obs_e = tensordict.get(keys.expert_observation)
         obs_a = tensordict.get(keys.agent_observation)
-        act_e = self.discriminator_input(obs_e, tensordict.get(keys.expert_action))
+        env_act_e = tensordict.get(keys.expert_action)
+        act_e = self.discriminator_input(obs_e, env_act_e)
         act_a = self.discriminator_input(obs_a, tensordict.get(keys.agent_action))
         logits_e = self.discriminator(obs_e, act_e)
         logits_a = self.discriminator(obs_a, act_a)
@@ -132,6 +160,18 @@ class DiscriminatorLoss(LossModule):
         if self.gradient_penalty > 0:
             penalty = self._gradient_penalty(obs_e, act_e, obs_a, act_a)
             out["loss_gradient_penalty"] = self.gradient_penalty * penalty
+        if self.consistency_weight > 0:
+            assert self.action_encoder is not None
+            cvae = self.action_encoder
+            target = env_act_e.to(cvae.action_loc.dtype)
+            latent, mean, std = cvae.sample_latent(obs_e, target)
+            recon = cvae.decode(obs_e, latent, detach_decoder=True)
+            sq_err = (recon - target).pow(2).sum(-1).mean()
+            kl = gaussian_kl(mean, std).mean()
+            out["loss_encoder_consistency"] = self.consistency_weight * (
+                sq_err + self.consistency_beta * kl
+            )
+            out["encoder_reconstruction_mse"] = sq_err.detach() / target.shape[-1]
         return TensorDict(out, batch_size=[])
 
     def _gradient_penalty(

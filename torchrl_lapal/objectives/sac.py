@@ -39,7 +39,7 @@ use ``torchrl.objectives.SACLoss`` for other architectures.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -148,6 +148,10 @@ class FastSACLoss(SACLoss):
         >>> out["loss_actor"].backward()  # gradients reach the parameters, as with SACLoss
     """
 
+    #: Names of :meth:`functional_objective`'s outputs; those starting with ``loss_`` are summed.
+    output_names: tuple[str, ...] = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
+    _defer_build = False
+
     def __init__(self, actor_network, qvalue_network, value_network=None, **kwargs) -> None:
         if value_network is not None:
             raise ValueError("FastSACLoss implements SAC v2 (no state-value network)")
@@ -173,7 +177,8 @@ class FastSACLoss(SACLoss):
             raise ValueError("FastSACLoss does not apply prioritized-replay weights")
         super().__init__(actor_network, qvalue_network, **kwargs)
         self.target_entropy  # noqa: B018 - SACLoss creates this buffer lazily; not inside a transform
-        self._build_program()
+        if not self._defer_build:  # subclasses that add networks build once those exist
+            self._build_program()
 
     # ---- structure -------------------------------------------------------------------
     def _build_program(self) -> None:
@@ -214,15 +219,27 @@ class FastSACLoss(SACLoss):
         first_w = self.qvalue_network_params.get(self._critic_keys[0])
         out_w = self.actor_network_params.get(self._actor_keys[-2])
         self._action_dim = out_w.shape[0] // 2
-        self._obs_dim = first_w.shape[-1] - self._action_dim
+        self._obs_dim = first_w.shape[-1] - self._critic_action_dim()
+        if self._obs_dim < 1:
+            raise ValueError(
+                f"FastSACLoss: the critic's input ({first_w.shape[-1]}) is not observation + "
+                f"action ({self._critic_action_dim()} action dimensions)"
+            )
         self._check_program()
+
+    def _critic_action_dim(self) -> int:
+        """Size of the action the critic reads (the policy's action here)."""
+        return self._action_dim
 
     @torch.no_grad()
     def _check_program(self) -> None:
         """Compares the functional program with the modules on random inputs."""
         obs = torch.randn(5, self._obs_dim, device=self.log_alpha.device)
-        act = torch.rand(5, self._action_dim, device=obs.device) * 2 - 1
-        td = TensorDict({self._obs_key: obs, self.tensor_keys.action: act}, batch_size=[5])
+        act = torch.rand(5, self._critic_action_dim(), device=obs.device) * 2 - 1
+        td = TensorDict({self._obs_key: obs}, batch_size=[5])
+        for key in self.qvalue_network.in_keys:  # the critic's action, whatever its key
+            if key != self._obs_key:
+                td.set(key, act)
         with self.actor_network_params.to_module(self.actor_network):
             dist = self.actor_network.get_dist(td.clone())
         loc, scale = self._loc_scale(self._actor_params(), obs)
@@ -340,6 +357,38 @@ class FastSACLoss(SACLoss):
         the current action; ``gamma`` defaults to the value estimator's. Differentiable in the parameter lists and ``log_alpha``;
         each loss's gradient reaches only its own parameters.
         """
+        return self._sac_losses(
+            actor_params,
+            critic_params,
+            target_params,
+            log_alpha,
+            observation,
+            action,
+            reward,
+            next_observation,
+            terminated,
+            next_noise,
+            noise,
+            gamma,
+        )
+
+    def _sac_losses(
+        self,
+        actor_params: Sequence[Tensor],
+        critic_params: Sequence[Tensor],
+        target_params: Sequence[Tensor],
+        log_alpha: Tensor,
+        observation: Tensor,
+        action: Tensor,
+        reward: Tensor,
+        next_observation: Tensor,
+        terminated: Tensor,
+        next_noise: Tensor,
+        noise: Tensor,
+        gamma: float | None,
+        to_critic: Callable[[Tensor, Tensor], Tensor] | None = None,
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """SAC losses; ``to_critic(obs, policy_action)`` maps a policy sample to the critic's action."""
         batch = observation.shape[0]
         gamma = self.discount() if gamma is None else gamma
         reward = reward.reshape(batch)
@@ -350,6 +399,8 @@ class FastSACLoss(SACLoss):
             next_action, next_log_prob = self.sample_action(
                 actor_params, next_observation, next_noise
             )
+            if to_critic is not None:
+                next_action = to_critic(next_observation, next_action)
             next_q = self._critic_ensemble(target_params, next_observation, next_action)
             next_value = (next_q - alpha * next_log_prob).min(0).values
             target = reward + gamma * not_done * next_value
@@ -359,6 +410,8 @@ class FastSACLoss(SACLoss):
         distance = _DISTANCES[self.loss_function]
         loss_qvalue = distance(q, target.expand_as(q), reduction="none").sum(0).mean()
         new_action, log_prob = self.sample_action(actor_params, observation, noise)
+        if to_critic is not None:
+            new_action = to_critic(observation, new_action)
         fixed = [p.detach() for p in critic_params]
         q_pi = _ensemble_tail(
             fixed, h0.detach(), new_action, w_act.detach(), self._critic_activations
@@ -366,6 +419,33 @@ class FastSACLoss(SACLoss):
         loss_actor = (alpha * log_prob - q_pi.min(0).values).mean()
         loss_alpha = (-log_alpha * (log_prob.detach() + self.target_entropy)).mean()
         return loss_actor, loss_qvalue, loss_alpha, alpha, -log_prob.detach().mean()
+
+    def functional_objective(
+        self,
+        params: Mapping[str, Sequence[Tensor]],
+        targets: Sequence[Tensor],
+        tensors: Sequence[Tensor | None],
+        next_noise: Tensor,
+        noise: Tensor,
+        gamma: float | None = None,
+    ) -> tuple[Tensor, ...]:
+        """The outputs named :attr:`output_names`, from parameter groups and :meth:`batch_tensors`.
+
+        ``params`` maps the names of :meth:`parameter_groups` to tensors (the fixed
+        ``log_alpha`` is used when there is no ``"alpha"`` group). This is what
+        :class:`~torchrl_lapal.trainers.SACUpdater` differentiates.
+        """
+        log_alpha = params["alpha"][0] if "alpha" in params else self.log_alpha
+        return self.functional_losses(
+            params["actor"],
+            params["critic"],
+            targets,
+            log_alpha,
+            *tensors,  # type: ignore[arg-type]
+            next_noise,
+            noise,
+            gamma=gamma,
+        )
 
     def draw_noise(self, observation: Tensor) -> tuple[Tensor, Tensor]:
         """Standard-normal noise for the next and the current action, in ``SACLoss``'s draw order."""
@@ -387,29 +467,10 @@ class FastSACLoss(SACLoss):
         )
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs, action, reward, next_obs, terminated = self.batch_tensors(tensordict)
+        tensors = self.batch_tensors(tensordict)
         # Drawn in SACLoss's order (next action first), so equal seeds give equal samples.
-        next_noise, noise = self.draw_noise(obs)
-        loss_actor, loss_qvalue, loss_alpha, alpha, entropy = self.functional_losses(
-            self._actor_params(),
-            self._critic_params(),
-            self._target_critic_params(),
-            self.log_alpha,
-            obs,
-            action,
-            reward,
-            next_obs,
-            terminated,
-            next_noise,
-            noise,
+        next_noise, noise = self.draw_noise(tensors[0])
+        out = self.functional_objective(
+            self.parameter_groups(), self.target_parameters(), tensors, next_noise, noise
         )
-        return TensorDict(
-            {
-                "loss_actor": loss_actor,
-                "loss_qvalue": loss_qvalue,
-                "loss_alpha": loss_alpha,
-                "alpha": alpha,
-                "entropy": entropy,
-            },
-            batch_size=[],
-        )
+        return TensorDict(dict(zip(self.output_names, out, strict=True)), batch_size=[])

@@ -6,7 +6,9 @@ from torchrl_lapal.trainers.adversarial import (
     ImitationStep,
 )
 from torchrl_lapal.trainers.pipeline import (
+    LAPAL_MODES,
     EvalCurve,
+    check_mode,
     evaluate_policy,
     is_arm_reach,
     load_checkpoint,
@@ -14,6 +16,7 @@ from torchrl_lapal.trainers.pipeline import (
     make_base_env,
     make_expert_policy,
     make_logger,
+    make_sac_loss,
     random_policy,
     save_checkpoint,
     train_cvae,
@@ -21,11 +24,13 @@ from torchrl_lapal.trainers.pipeline import (
 from torchrl_lapal.trainers.sac import SACUpdater
 
 __all__ = [
+    "LAPAL_MODES",
     "AdversarialRewardUpdater",
     "DiscriminatorHook",
     "EvalCurve",
     "ImitationStep",
     "SACUpdater",
+    "check_mode",
     "evaluate_policy",
     "is_arm_reach",
     "load_checkpoint",
@@ -33,6 +38,7 @@ __all__ = [
     "make_base_env",
     "make_expert_policy",
     "make_logger",
+    "make_sac_loss",
     "random_policy",
     "save_checkpoint",
     "train_cvae",

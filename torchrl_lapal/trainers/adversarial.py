@@ -243,6 +243,10 @@ class ImitationStep:
             :meth:`~torchrl_lapal.data.UniformStorageSampler.sample`).
         adversarial (AdversarialRewardUpdater, optional): discriminator schedule and
             relabelling; ``None`` trains on the batch's own reward (oracle runs).
+        expert_sample (callable, optional): returns an expert batch (``observation``,
+            env ``action``) of the agent batch's size, attached under ``"expert"`` for
+            losses that read expert pairs (:class:`~torchrl_lapal.objectives.TaskAwareSACLoss`'s
+            decoder consistency term). Defaults to ``None``.
 
     Examples:
         >>> import torch
@@ -270,13 +274,23 @@ class ImitationStep:
         sac_step: SACUpdater,
         sample: Callable[[], TensorDictBase],
         adversarial: AdversarialRewardUpdater | None = None,
+        expert_sample: Callable[[], TensorDictBase] | None = None,
     ) -> None:
         self.sac_step = sac_step
         self.sample = sample
         self.adversarial = adversarial
+        self.expert_sample = expert_sample
 
     def __call__(self, frames: int) -> TensorDictBase:
         batch = self.sample()
+        if self.expert_sample is not None:
+            expert = self.expert_sample()
+            if expert.shape != batch.shape:
+                raise ValueError(
+                    f"expert batch {tuple(expert.shape)} and agent batch {tuple(batch.shape)} "
+                    "differ in size: sample both with the same batch_size"
+                )
+            batch.set("expert", expert.select("observation", "action"))
         if self.adversarial is not None:
             self.adversarial.maybe_update(batch, frames)
             if self.sac_step.reward_fn is None:

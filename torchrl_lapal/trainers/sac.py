@@ -16,7 +16,6 @@ from torchrl_lapal.objectives.sac import FastSACLoss
 
 __all__ = ["SACUpdater"]
 
-_LOSS_NAMES = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
 RewardFn = Callable[[Tensor, Tensor], Tensor]
 
 
@@ -41,8 +40,10 @@ class SACUpdater:
         loss (SACLoss): the loss module (its value estimator already made).
 
     Keyword Args:
-        lr (float or mapping, optional): Adam learning rate, or a mapping with
-            ``"actor"``, ``"critic"`` and ``"alpha"`` rates. Defaults to ``3e-4``.
+        lr (float or mapping, optional): Adam learning rate, or a mapping from the
+            loss's parameter-group names (``"actor"``, ``"critic"``, ``"alpha"``, and
+            ``"decoder"`` for :class:`~torchrl_lapal.objectives.TaskAwareSACLoss`) to
+            rates; groups left out get ``3e-4``. Defaults to ``3e-4``.
         tau (float, optional): target soft-update rate. Defaults to ``0.005``.
         compile (bool or str, optional): ``True`` compiles the whole step (needs a
             :class:`FastSACLoss`), ``False`` runs eagerly, ``"auto"`` compiles when
@@ -120,11 +121,11 @@ class SACUpdater:
         else:
             groups = {"all": list(loss.parameters())}
         if isinstance(lr, Mapping):
-            unknown = set(lr) - {"actor", "critic", "alpha"}
+            unknown = set(lr) - set(groups)
             if unknown or not isinstance(loss, FastSACLoss):
                 raise ValueError(
-                    "per-group learning rates need a FastSACLoss and the keys "
-                    f"'actor', 'critic', 'alpha'; got {sorted(lr)}"
+                    "per-group learning rates need a FastSACLoss and keys among its parameter "
+                    f"groups {sorted(groups)}; got {sorted(lr)}"
                 )
             return [
                 {"params": p, "lr": float(lr.get(name, 3e-4)), "name": name}
@@ -144,7 +145,7 @@ class SACUpdater:
 
     def _eager_step(self, batch: TensorDictBase) -> TensorDictBase:
         losses = self.loss(self._relabel(batch))
-        total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
+        total = sum(v for k, v in losses.items() if k.startswith("loss_") and v is not None)
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
         self.optimizer.step()
@@ -174,35 +175,28 @@ class SACUpdater:
         steps: list[list[Tensor]],
         hyper: list[tuple[float, float, float, float]],
         targets: list[Tensor],
-        tensors: tuple[Tensor, ...],
+        tensors: tuple[Tensor | None, ...],
         reward_inputs: tuple[Tensor, Tensor] | None,
         next_noise: Tensor,
         noise: Tensor,
     ) -> Tensor:
         loss = self.loss
         assert isinstance(loss, FastSACLoss)
-        obs, action, reward, next_obs, terminated = tensors
         if reward_inputs is not None and self.reward_fn is not None:
             with torch.no_grad():
                 reward = self.reward_fn(*reward_inputs)
+            tensors = (*tensors[:2], reward, *tensors[3:])
         names = [g["name"] for g in self.optimizer.param_groups]
+        summed = [i for i, n in enumerate(loss.output_names) if n.startswith("loss_")]
 
         def objective(flat: dict[str, list[Tensor]]):
-            out = loss.functional_losses(
-                flat["actor"],
-                flat["critic"],
-                targets,
-                flat["alpha"][0] if "alpha" in flat else loss.log_alpha,
-                obs,
-                action,
-                reward,
-                next_obs,
-                terminated,
-                next_noise,
-                noise,
-                gamma=self._gamma,
+            out = loss.functional_objective(
+                flat, targets, tensors, next_noise, noise, gamma=self._gamma
             )
-            return out[0] + out[1] + out[2], torch.stack([o.detach() for o in out])
+            total = out[summed[0]]
+            for i in summed[1:]:
+                total = total + out[i]
+            return total, torch.stack([o.detach() for o in out])
 
         grads, (_, metrics) = torch.func.grad_and_value(objective, has_aux=True)(
             dict(zip(names, params, strict=True))
@@ -269,7 +263,8 @@ class SACUpdater:
             )
             self.compiled = False
             return self._eager_step(batch)
-        return TensorDict(dict(zip(_LOSS_NAMES, metrics.unbind(0), strict=True)), batch_size=[])
+        names = loss.output_names
+        return TensorDict(dict(zip(names, metrics.unbind(0), strict=True)), batch_size=[])
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
         out = self._compiled(batch) if self.compiled else self._eager_step(batch)
