@@ -106,6 +106,9 @@ class Config:
     )
     max_episode_steps: int = option(1000, "rollout cap for demos and evaluation")
     total_frames: int = option(30_000, "env frames of adversarial training")
+    max_wall_s: float | None = option(
+        None, "stop (evaluate, checkpoint, summarise) once the run has taken this many seconds"
+    )
     num_envs: int = option(8, "envs stepped together by the collector")
     frames_per_batch: int = option(64, "frames per collector batch")
     utd: float = option(1.0, "SAC updates per env frame")
@@ -168,6 +171,12 @@ def main(cfg: Config) -> dict:
             f"resume=true but there is no {run / 'checkpoint.pt'} to resume from"
         )
     ckpt = load_checkpoint(run / "checkpoint.pt") if cfg.resume else None
+    wall_before = float(ckpt.get("wall_s", 0.0)) if ckpt is not None else 0.0
+
+    def run_seconds() -> float:
+        """Wall time of the run so far, earlier sessions of a resumed run included."""
+        return wall_before + time.time() - t_start
+
     start_frames = ckpt["frames"] if ckpt is not None else 0
     run.mkdir(parents=True, exist_ok=True)
     config_file = f"config.resume-{start_frames}.json" if ckpt is not None else "config.json"
@@ -328,7 +337,7 @@ def main(cfg: Config) -> dict:
         disc.load_state_dict(ckpt["discriminator"])
         updater.load_state_dict(ckpt["discriminator_updater"])
         torch.set_rng_state(ckpt["torch_rng"])
-        curve.rows = [r for r in EvalCurve.read(run / "eval.csv") if r[0] <= frames]
+        curve.restore(frames)
         print(f"[{name}] resumed at {frames} env frames, {sac_step.num_updates} SAC updates")
     replay = TensorDictReplayBuffer(
         storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
@@ -363,7 +372,7 @@ def main(cfg: Config) -> dict:
 
     # ---- training loop ----------------------------------------------------------------------
     if not curve.rows:
-        curve.add(0, *evaluate_policy(eval_env, actor, **eval_kw))
+        curve.add(0, *evaluate_policy(eval_env, actor, **eval_kw), wall_s=run_seconds())
     next_eval = (frames // cfg.eval_every_frames + 1) * cfg.eval_every_frames
     bar = tqdm(
         total=cfg.total_frames,
@@ -373,7 +382,7 @@ def main(cfg: Config) -> dict:
         mininterval=1.0,
     )
     t_train, updates_at_start, update_credit = time.time(), sac_step.num_updates, 0.0
-    losses = None
+    losses, stopped_by_time = None, False
     for data in collector if collector is not None else ():
         data = data.reshape(-1)
         if updater.encode is not None:  # task-agnostic: encode each transition once
@@ -387,10 +396,11 @@ def main(cfg: Config) -> dict:
             losses = step(frames)  # discriminator schedule, current-D rewards, SAC
             update_credit -= 1
         collector.update_policy_weights_()
-        if frames >= next_eval or frames >= cfg.total_frames:
+        out_of_time = cfg.max_wall_s is not None and run_seconds() >= cfg.max_wall_s
+        if frames >= next_eval or frames >= cfg.total_frames or out_of_time:
             next_eval += cfg.eval_every_frames
             mean, std = evaluate_policy(eval_env, actor, **eval_kw)
-            curve.add(frames, mean, std)
+            curve.add(frames, mean, std, wall_s=run_seconds())
             metrics = {
                 "eval/return": mean,
                 "eval/normalized_return": curve.normalized(mean),
@@ -416,11 +426,15 @@ def main(cfg: Config) -> dict:
                     "discriminator": disc.state_dict(),
                     "discriminator_updater": updater.state_dict(),
                     "torch_rng": torch.get_rng_state(),
+                    "wall_s": run_seconds(),
                     "expert_return": curve.expert_return,
                     "random_return": curve.random_return,
                     **({"cvae": cvae.state_dict()} if cvae is not None else {}),
                 },
             )
+            if out_of_time:
+                stopped_by_time = True
+                break
     bar.close()
     if collector is not None:
         collector.shutdown()
@@ -436,6 +450,8 @@ def main(cfg: Config) -> dict:
         "sac_updates": sac_step.num_updates,
         "discriminator_updates": updater.num_updates,
         "wall_s": round(time.time() - t_start, 1),
+        "total_wall_s": round(run_seconds(), 1),
+        "stopped_by_max_wall_s": stopped_by_time,
         "train_wall_s": round(time.time() - t_train, 1),
         "expert_return": curve.expert_return,
         "random_return": curve.random_return,

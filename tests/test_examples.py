@@ -124,22 +124,59 @@ def test_example_runs_on_a_mujoco_env_given_an_expert_file(tmp_path):
     assert summary["env"] == "HalfCheetah-v5" and summary["env_frames"] >= 256
 
 
-def test_example_resumes_from_its_checkpoint(tmp_path):
-    first = _run(tmp_path)
+@pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
+def test_example_resumes_from_its_checkpoint(tmp_path, mode):
+    first = _run(tmp_path, f"mode={mode}")
     assert first.returncode == 0, first.stderr[-3000:]
     first_summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert first_summary["mode"] == mode
+    assert first_summary["algo"] == ("lapal_task_aware" if mode == "task_aware" else "lapal")
     rows_before = (tmp_path / "run" / "eval.csv").read_text().strip().splitlines()
-    second = _run(tmp_path, "resume=true", "total_frames=768")
+    saved = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)
+    second = _run(tmp_path, f"mode={mode}", "resume=true", "total_frames=768")
     assert second.returncode == 0, second.stderr[-3000:]
     assert "resumed at 512 env frames" in second.stdout
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["resumed"] and summary["env_frames"] >= 768
+    assert summary["total_wall_s"] > summary["wall_s"]  # the first session's time counts
+    resumed = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)
+    moved = any(
+        not torch.equal(saved["cvae"][k], resumed["cvae"][k]) for k in saved["cvae"] if "coder" in k
+    )
+    assert moved == (mode == "task_aware")  # task-aware: the restored CVAE kept training
+    if mode == "task_aware":  # both optimisers carry their extra parameter group
+        names = [g["name"] for g in resumed["sac_optimizer"]["param_groups"]]
+        assert names == ["actor", "critic", "alpha", "decoder"]
+        disc_groups = resumed["discriminator_updater"]["optimizer"]["param_groups"]
+        assert [g["name"] for g in disc_groups] == ["discriminator", "encoder"]
     # Counters continue from the checkpoint instead of restarting.
     assert summary["sac_updates"] > first_summary["sac_updates"]
     assert summary["discriminator_updates"] > first_summary["discriminator_updates"]
     assert (tmp_path / "run" / "config.resume-512.json").is_file()
     rows_after = (tmp_path / "run" / "eval.csv").read_text().strip().splitlines()
     assert rows_after[: len(rows_before)] == rows_before and len(rows_after) > len(rows_before)
+
+
+def test_max_wall_s_stops_with_an_evaluation_and_a_summary(tmp_path):
+    proc = _run(tmp_path, "total_frames=100000", "max_wall_s=2")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["stopped_by_max_wall_s"] and summary["env_frames"] < 100000
+    last = (tmp_path / "run" / "eval.csv").read_text().strip().splitlines()[-1].split(",")
+    assert int(last[0]) == summary["env_frames"] and float(last[-1]) >= 2
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["mode=task_aware", "sac_loss=torchrl"], "needs sac_loss=fast"),
+        (["algo=gail", "mode=task_aware"], "mode applies to algo=lapal"),
+        (["mode=aware"], "mode must be one of"),
+    ],
+)
+def test_example_rejects_inconsistent_modes(tmp_path, args, message):
+    proc = _run(tmp_path, *args)
+    assert proc.returncode != 0 and message in proc.stderr
 
 
 def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):

@@ -219,11 +219,11 @@ class FastSACLoss(SACLoss):
         first_w = self.qvalue_network_params.get(self._critic_keys[0])
         out_w = self.actor_network_params.get(self._actor_keys[-2])
         self._action_dim = out_w.shape[0] // 2
-        self._obs_dim = first_w.shape[-1] - self._critic_action_dim()
-        if self._obs_dim < 1:
+        self._obs_dim = self.actor_network_params.get(self._actor_keys[0]).shape[-1]
+        if first_w.shape[-1] != self._obs_dim + self._critic_action_dim():
             raise ValueError(
-                f"FastSACLoss: the critic's input ({first_w.shape[-1]}) is not observation + "
-                f"action ({self._critic_action_dim()} action dimensions)"
+                f"{type(self).__name__}: the critic reads {first_w.shape[-1]} inputs, expected "
+                f"observation ({self._obs_dim}) + action ({self._critic_action_dim()})"
             )
         self._check_program()
 

@@ -369,26 +369,41 @@ class EvalCurve:
         (0.8, 1)
     """
 
-    HEADER = "env_frames,return_mean,return_std,normalized_return,expert_return,random_return"
+    HEADER = (
+        "env_frames,return_mean,return_std,normalized_return,expert_return,random_return,wall_s"
+    )
 
     def __init__(self, path: str | Path, *, expert_return: float, random_return: float) -> None:
         self.path = Path(path)
         self.expert_return = expert_return
         self.random_return = random_return
         self.rows: list[tuple[int, float, float]] = []
+        #: Seconds of the run (all its sessions) at each evaluation; ``None`` where unknown.
+        self.walls: list[float | None] = []
 
     def normalized(self, ret: float) -> float:
         """``(ret - random) / (expert - random)``."""
         return (ret - self.random_return) / (self.expert_return - self.random_return)
 
-    def add(self, frames: int, mean: float, std: float) -> None:
+    def add(self, frames: int, mean: float, std: float, wall_s: float | None = None) -> None:
         """Appends an evaluation and rewrites the CSV (small, so a crash loses nothing)."""
         self.rows.append((int(frames), float(mean), float(std)))
+        self.walls.append(None if wall_s is None else float(wall_s))
         lines = [self.HEADER] + [
-            f"{f},{m:.4f},{s:.4f},{self.normalized(m):.4f},{self.expert_return:.4f},{self.random_return:.4f}"
-            for f, m, s in self.rows
+            f"{f},{m:.4f},{s:.4f},{self.normalized(m):.4f},{self.expert_return:.4f},"
+            f"{self.random_return:.4f},{'' if w is None else f'{w:.1f}'}"
+            for (f, m, s), w in zip(self.rows, self.walls, strict=True)
         ]
         self.path.write_text("\n".join(lines) + "\n")
+
+    def restore(self, up_to_frames: int) -> None:
+        """Reloads this curve's rows (and their wall times) up to ``up_to_frames`` from its CSV."""
+        with open(self.path, newline="") as f:
+            kept = [r for r in csv.DictReader(f) if int(r["env_frames"]) <= up_to_frames]
+        self.rows = [
+            (int(r["env_frames"]), float(r["return_mean"]), float(r["return_std"])) for r in kept
+        ]
+        self.walls = [float(r["wall_s"]) if r.get("wall_s") else None for r in kept]
 
     @staticmethod
     def read(path: str | Path) -> list[tuple[int, float, float]]:
