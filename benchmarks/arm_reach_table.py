@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from imitation import write_tidy  # benchmarks/ is on sys.path when this script runs
+from imitation import ALGO_OPTIONS, example_command, write_tidy  # benchmarks/ is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,20 +32,7 @@ def run_one(out: Path, n: int, algo: str, seed: int, args) -> subprocess.Popen |
     name = f"ArmReach-{n}__{algo}__{seed}"
     if (out / "runs" / name / "summary.json").is_file():
         return None
-    cmd = [
-        sys.executable,
-        str(ROOT / "examples" / "lapal_sac.py"),
-        f"env=ArmReach-{n}",
-        f"algo={algo}",
-        f"seed={seed}",
-        f"total_frames={args.frames}",
-        f"threads={args.threads}",
-        "progress=false",
-        f"run_dir={out / 'runs'}",
-        f"exp_name={name}",
-        f"eval_every_frames={args.eval_every}",
-        *args.overrides,
-    ]
+    cmd = example_command(f"ArmReach-{n}", algo, seed, out, name, args)
     log = open(out / "runs" / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
 
@@ -121,7 +108,7 @@ def main() -> None:
     )
     p.add_argument("--joints", type=int, nargs="+", default=[2, 10, 30])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--algos", nargs="+", default=["lapal", "gail"])
+    p.add_argument("--algos", nargs="+", default=["lapal", "gail"], choices=sorted(ALGO_OPTIONS))
     p.add_argument("--frames", type=int, default=20_000)
     p.add_argument("--eval-every", type=int, default=4_000)
     p.add_argument("--jobs", type=int, default=2)

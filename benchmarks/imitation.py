@@ -1,4 +1,4 @@
-"""Imitation benchmark harness: run {LAPAL, GAIL} on one env, then report figure and table.
+"""Imitation benchmark harness: run {LAPAL, task-aware LAPAL, GAIL} on one env, then report.
 
 Usage::
 
@@ -9,6 +9,7 @@ Usage::
     # figure (mean ± std over seeds, expert at 1) and table of normalized return at budgets
     python benchmarks/imitation.py report --out benchmarks/mujoco/halfcheetah --budgets 100000 300000
 
+``--algos`` picks among ``lapal`` (task-agnostic), ``lapal_task_aware`` and ``gail``.
 ``run`` writes ``<out>/runs/<env>__<algo>__<seed>/`` (the example's run folders) and
 the tidy ``<out>/results.csv`` (one row per finished run: its ``summary.json``) and
 ``<out>/curves.csv`` (one row per evaluation: env, algo, seed, env_frames,
@@ -47,16 +48,25 @@ RESULT_KEYS = [
 ]
 
 
-def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen | None:
-    name = f"{env}__{algo}__{seed}"
-    run = out / "runs" / name
-    if (run / "summary.json").is_file():
-        return None
-    cmd = [
+#: The algorithms the harness runs, as options of examples/lapal_sac.py.
+ALGO_OPTIONS = {
+    "lapal": ["algo=lapal", "mode=task_agnostic"],
+    "lapal_task_aware": ["algo=lapal", "mode=task_aware"],
+    "gail": ["algo=gail"],
+}
+
+
+def example_command(
+    env: str, algo: str, seed: int, out: Path, name: str, args, *extra: str
+) -> list[str]:
+    """The ``examples/lapal_sac.py`` command of one run (``args``: frames, eval_every, threads, overrides)."""
+    if algo not in ALGO_OPTIONS:
+        raise ValueError(f"unknown algo {algo!r}; expected one of {sorted(ALGO_OPTIONS)}")
+    return [
         sys.executable,
         str(ROOT / "examples" / "lapal_sac.py"),
         f"env={env}",
-        f"algo={algo}",
+        *ALGO_OPTIONS[algo],
         f"seed={seed}",
         f"total_frames={args.frames}",
         f"eval_every_frames={args.eval_every}",
@@ -64,9 +74,18 @@ def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen 
         "progress=false",
         f"run_dir={out / 'runs'}",
         f"exp_name={name}",
-        *(["resume=true"] if (run / "checkpoint.pt").is_file() else []),  # crashed: continue
+        *extra,
         *args.overrides,
     ]
+
+
+def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen | None:
+    name = f"{env}__{algo}__{seed}"
+    run = out / "runs" / name
+    if (run / "summary.json").is_file():
+        return None
+    resume = ["resume=true"] if (run / "checkpoint.pt").is_file() else []  # crashed: continue
+    cmd = example_command(env, algo, seed, out, name, args, *resume)
     log = open(out / "runs" / f"{name}.log", "a")  # noqa: SIM115 - closed with the process
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
 
@@ -209,7 +228,7 @@ def main(argv=None) -> None:
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run the (algo, seed) grid on one env")
     r.add_argument("--env", required=True)
-    r.add_argument("--algos", nargs="+", default=["lapal", "gail"], choices=["lapal", "gail"])
+    r.add_argument("--algos", nargs="+", default=["lapal", "gail"], choices=sorted(ALGO_OPTIONS))
     r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     r.add_argument("--frames", type=int, required=True, help="env frames per run")
     r.add_argument("--eval-every", type=int, required=True, help="env frames between evaluations")

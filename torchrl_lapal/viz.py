@@ -9,12 +9,14 @@ __all__ = ["plot_learning_curve", "read_eval_csv"]
 
 
 def read_eval_csv(path: str | Path) -> dict[str, list[float]]:
-    """Columns of an ``eval.csv`` as lists of floats."""
+    """Columns of an ``eval.csv`` as lists of floats (empty cells, such as an unknown ``wall_s``, as NaN)."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     if not rows:
         raise ValueError(f"{path} holds no evaluation rows")
-    return {k: [float(r[k]) for r in rows] for k in rows[0]}
+    return {
+        k: [float(r[k]) if r[k] not in ("", None) else float("nan") for r in rows] for k in rows[0]
+    }
 
 
 def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, *, title: str = "") -> Path:

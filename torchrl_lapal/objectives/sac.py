@@ -445,7 +445,7 @@ class FastSACLoss(SACLoss):
             next_noise,
             noise,
             gamma=gamma,
-        )
+        )  # type: ignore[call-arg, misc]
 
     def draw_noise(self, observation: Tensor) -> tuple[Tensor, Tensor]:
         """Standard-normal noise for the next and the current action, in ``SACLoss``'s draw order."""

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import torch
 from tensordict import TensorDictBase
@@ -204,7 +205,7 @@ class TaskAwareSACLoss(FastSACLoss):
                 "TaskAwareSACLoss: the decoder is not an MLP over cat(observation, latent)"
             )
 
-    def batch_tensors(self, tensordict: TensorDictBase) -> tuple[Tensor | None, ...]:
+    def batch_tensors(self, tensordict: TensorDictBase) -> tuple[Tensor | None, ...]:  # type: ignore[override]
         """``(observation, env_action, reward, next_observation, terminated, expert_observation,
         expert_latent, expert_action)``; the expert entries are ``None`` when ``consistency_weight == 0``.
 
@@ -241,9 +242,8 @@ class TaskAwareSACLoss(FastSACLoss):
         noise: Tensor,
         gamma: float | None = None,
     ) -> tuple[Tensor, ...]:
-        obs, env_action, reward, next_obs, terminated, expert_obs, expert_latent, expert_action = (
-            tensors
-        )
+        obs, env_action, reward, next_obs, terminated = (cast(Tensor, t) for t in tensors[:5])
+        expert_obs, expert_latent, expert_action = tensors[5:]
         decoder = params["decoder"]
         log_alpha = params["alpha"][0] if "alpha" in params else self.log_alpha
         out = self._sac_losses(
@@ -261,7 +261,7 @@ class TaskAwareSACLoss(FastSACLoss):
             gamma,
             to_critic=lambda o, z: self.decode(decoder, o, z),
         )
-        if expert_obs is None:
+        if expert_obs is None or expert_latent is None or expert_action is None:
             zero = torch.zeros((), device=obs.device, dtype=out[0].dtype)
             return (*out, zero, zero)
         recon = self.decode(decoder, expert_obs, expert_latent)

@@ -315,7 +315,7 @@ def make_adversarial_updater(
         consistency_beta=consistency_beta,
     )
     reward: Transform
-    encode = LatentActionTransform(cvae, decode=False) if frozen else None
+    encode = LatentActionTransform(cvae, decode=False) if frozen and cvae is not None else None
     reward_action_key: NestedKey = "action"
     if cvae is not None:
         reward_action_key = "latent_action" if frozen else ("next", "env_action")

@@ -1,0 +1,144 @@
+"""
+Running ``examples/lapal_sac.py``
+=================================
+
+``examples/lapal_sac.py`` is the end-to-end job: expert -> demonstrations -> CVAE
+pre-training -> adversarial imitation with SAC -> evaluation. This tutorial shows
+its configuration (``key=value`` overrides), where its outputs go, how to switch on
+wandb, and a small GAIL vs LAPAL comparison. Budgets are tiny so that it runs in a
+few minutes; the defaults (``python examples/lapal_sac.py``) take about four minutes
+on their own.
+"""
+
+# %%
+# Options
+# -------
+# Every option is a ``key=value`` argument; ``--help`` lists them with defaults.
+# Unknown keys are errors, so a typo never silently falls back to a default.
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path.cwd()
+while not (ROOT / "examples" / "lapal_sac.py").is_file():  # the docs build runs in docs/
+    ROOT = ROOT.parent
+SCRIPT = ROOT / "examples" / "lapal_sac.py"
+
+
+def lapal_sac(*args: str) -> subprocess.CompletedProcess:
+    """Runs the example script and returns the finished process."""
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), *args], capture_output=True, text=True, cwd=ROOT
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr[-3000:])
+    return proc
+
+
+help_text = lapal_sac("--help").stdout
+print(
+    "\n".join(
+        line
+        for line in help_text.splitlines()
+        if line.strip().startswith(("algo=", "mode=", "env=", "total_frames=", "logger="))
+    )
+)
+
+# %%
+# A small run
+# -----------
+# A budget small enough for a tutorial: ArmReach with 6 joints, 4,000 env frames,
+# small networks and no ``torch.compile`` (compiling pays off only on longer runs).
+
+TINY = [
+    "env=ArmReach-6",
+    "num_demos=32",
+    "total_frames=4000",
+    "init_random_frames=1000",
+    "cvae_iterations=1000",
+    "eval_every_frames=1000",
+    "eval_episodes=16",
+    "actor_cells=128,128",
+    "critic_cells=128,128",
+    "compile=false",
+    "progress=false",
+]
+runs = Path(tempfile.mkdtemp())
+proc = lapal_sac(*TINY, f"run_dir={runs}", "exp_name=lapal")
+print(proc.stdout[-1200:])
+
+# %%
+# Where the outputs go
+# --------------------
+# Each run writes ``<run_dir>/<exp_name>/`` (default name
+# ``<env>__<algo>__<seed>__<time>``): the resolved config, the cached
+# demonstrations, the evaluation curve, TorchRL's CSV logs, the learning-curve plot,
+# an atomic checkpoint written at every evaluation (``resume=true`` continues from
+# it) and ``summary.json``.
+
+run = runs / "lapal"
+for path in sorted(run.rglob("*")):
+    if path.is_file() and "demos" not in path.parts:
+        print(path.relative_to(run))
+
+# %%
+summary = json.loads((run / "summary.json").read_text())
+{
+    k: summary[k]
+    for k in ("algo", "mode", "env_frames", "sac_updates", "final_return", "normalized_return")
+}
+
+# %%
+# ``eval.csv`` holds one row per evaluation; ``learning_curve.png`` is drawn from it.
+
+print((run / "eval.csv").read_text())
+
+import matplotlib.pyplot as plt
+
+fig, ax = plt.subplots(figsize=(6, 3.5))
+ax.imshow(plt.imread(run / "learning_curve.png"))
+ax.axis("off")
+
+# %%
+# wandb
+# -----
+# ``logger=wandb`` logs the same scalars to Weights & Biases; ``wandb_mode=offline``
+# writes the run under the run folder, to be synced later with ``wandb sync``.
+
+proc = lapal_sac(
+    *TINY,
+    "total_frames=1500",
+    f"run_dir={runs}",
+    "exp_name=wandb",
+    "logger=wandb",
+    "wandb_mode=offline",
+)
+print(sorted(p.name for p in (runs / "wandb" / "wandb").glob("offline-run-*")))
+
+# %%
+# GAIL vs LAPAL
+# -------------
+# ``algo=gail`` runs the same code without the latent space: the policy, critic and
+# discriminator act on the 6 joint velocities directly. ``mode=task_aware`` would
+# train the encoder and decoder during imitation (see the concepts page).
+
+lapal_sac(*TINY, f"run_dir={runs}", "exp_name=gail", "algo=gail")
+
+from torchrl_lapal.viz import read_eval_csv
+
+fig, ax = plt.subplots(figsize=(6, 3.5))
+for name in ("lapal", "gail"):
+    rows = read_eval_csv(runs / name / "eval.csv")
+    ax.plot(rows["env_frames"], rows["normalized_return"], marker="o", label=name)
+ax.set_xlabel("env frames")
+ax.set_ylabel("normalized return")
+ax.legend()
+fig.tight_layout()
+
+# %%
+# One seed and 4,000 frames say little about which method is better; the
+# benchmarks (``benchmarks/arm_reach_table.py``, ``benchmarks/imitation.py``) run
+# several seeds at equal budgets, and the results page shows what they found.

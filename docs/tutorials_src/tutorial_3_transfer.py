@@ -1,0 +1,187 @@
+"""
+Transfer a latent policy to a new robot by training only a new decoder
+======================================================================
+
+The paper transfers a latent policy trained on a Panda arm to a Sawyer arm
+(robosuite Door): a new action encoder-decoder is trained on 64 Sawyer
+demonstrations, with no environment interaction, and the Sawyer policy is the
+source latent policy followed by the new decoder, :math:`h_t \\circ \\bar\\pi_s`.
+
+This tutorial does the same on ``ArmReach``: the source arm has 6 equal links,
+the target arm the same joint count with very different link lengths, so the
+source arm's joint velocities do the wrong thing on it. The pieces are the
+library's higher-level helpers (:func:`~torchrl_lapal.trainers.make_adversarial_updater`,
+:class:`~torchrl_lapal.trainers.SACUpdater`, :class:`~torchrl_lapal.trainers.ImitationStep`)
+instead of the hand-written loop of the first tutorial. It takes about two minutes
+on a laptop CPU; with these small budgets the numbers vary with the seed.
+"""
+
+# %%
+# Two arms, two experts, two demonstration sets
+# ---------------------------------------------
+
+import torch
+
+from torchrl_lapal import ActionCVAE
+from torchrl_lapal.data import collect_demonstrations
+from torchrl_lapal.trainers import (
+    evaluate_policy,
+    make_base_env,
+    make_expert_policy,
+    random_policy,
+    train_cvae,
+)
+
+torch.manual_seed(0)
+torch.set_num_threads(2)
+N = 6
+ARMS = {
+    "source": {"link_lengths": [1 / N] * N},
+    "target": {"link_lengths": [0.35, 0.25, 0.18, 0.12, 0.06, 0.04]},
+}
+
+
+def arm_env(arm: str, batch: int, seed: int):
+    return make_base_env(f"ArmReach-{N}", num_envs=batch, seed=seed, env_kwargs=ARMS[arm])
+
+
+def arm_expert(arm: str):
+    return make_expert_policy(f"ArmReach-{N}", arm_env(arm, 1, 0), noise_std=0.03)
+
+
+demos = {
+    arm: collect_demonstrations(arm_env(arm, 64, 1), arm_expert(arm), 64, max_steps=50)
+    for arm in ARMS
+}
+obs_dim = demos["source"]["observation"].shape[-1]
+
+
+def new_cvae(arm: str) -> ActionCVAE:
+    """An encoder-decoder trained on one arm's demonstrations only."""
+    cvae = ActionCVAE(obs_dim, N, latent_dim=2, num_cells=(128, 128))
+    metrics = train_cvae(cvae, demos[arm], iterations=2_000, progress=False)
+    print(f"{arm} CVAE: reconstruction MSE {metrics['reconstruction_mse']:.4f}")
+    return cvae.eval().requires_grad_(False)
+
+
+cvaes = {arm: new_cvae(arm) for arm in ARMS}
+
+# %%
+# Task-agnostic LAPAL on the source arm
+# -------------------------------------
+# The discriminator side comes from :func:`~torchrl_lapal.trainers.make_adversarial_updater`
+# (expert buffer of encoded latents, relabelling, schedule); the SAC side is a
+# :class:`~torchrl_lapal.FastSACLoss` stepped by :class:`~torchrl_lapal.trainers.SACUpdater`,
+# which computes the current discriminator's reward inside the step.
+
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import TransformedEnv
+
+from torchrl_lapal import Discriminator, FastSACLoss, LatentActionTransform
+from torchrl_lapal.data import TRANSITION_KEYS, UniformStorageSampler
+from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
+from torchrl_lapal.trainers import ImitationStep, SACUpdater, make_adversarial_updater
+
+cvae = cvaes["source"]
+env = TransformedEnv(arm_env("source", 8, 2), LatentActionTransform(cvae))
+latent_spec = env.action_spec[0]
+actor = make_sac_actor(obs_dim, latent_spec, num_cells=(128, 128))
+sac = FastSACLoss(
+    actor,
+    make_sac_critic(obs_dim, 2, num_cells=(128, 128)),
+    action_spec=latent_spec,
+    alpha_init=0.05,
+)
+sac.make_value_estimator(gamma=0.99)
+disc = Discriminator(obs_dim, 2, num_cells=(128, 128))
+adversarial = make_adversarial_updater(
+    disc, demos["source"], cvae=cvae, lr=3e-4, update_every_frames=4, max_updates_per_call=1
+)
+sac_step = SACUpdater(
+    sac,
+    compile=False,
+    reward_fn=adversarial.reward_model.reward,
+    reward_keys=("observation", adversarial.reward_action_key),
+)
+replay = TensorDictReplayBuffer(storage=LazyTensorStorage(20_000), batch_size=256)
+step = ImitationStep(sac_step, UniformStorageSampler(replay, 256).sample, adversarial)
+
+collector = Collector(env, actor, frames_per_batch=64, total_frames=8_000, init_random_frames=1_000)
+frames = 0
+for data in collector:
+    data = adversarial.encode(data.reshape(-1))  # the frozen encoder's latent, once
+    replay.extend(data.select(*TRANSITION_KEYS, ("next", "env_action"), "latent_action"))
+    frames += data.numel()
+    if frames >= 1_000:
+        for _ in range(data.numel()):
+            step(frames)
+    collector.update_policy_weights_()
+collector.shutdown()
+print(f"{frames} frames, {sac_step.num_updates} SAC updates, {adversarial.num_updates} D updates")
+
+# %%
+# Transfer: the same latent policy, a new decoder
+# -----------------------------------------------
+# On the target arm we compare four policies over the same 32 evaluation episodes:
+# its own expert, a random policy, the *source policy* (latent policy + source
+# decoder, what one would get by running the source robot's policy unchanged), and
+# the *transferred policy* (latent policy + the decoder trained on the target arm's
+# demonstrations). Neither of the last two has seen a target-arm transition.
+
+
+def score(arm: str, policy, decoder: ActionCVAE | None = None) -> float:
+    env = arm_env(arm, 32, 3)
+    if decoder is not None:
+        env = TransformedEnv(env, LatentActionTransform(decoder))
+    return evaluate_policy(env, policy, num_episodes=32, max_steps=50)[0]
+
+
+results = {}
+for arm in ARMS:
+    expert_ret = score(arm, arm_expert(arm))
+    random_env = arm_env(arm, 32, 3)
+    random_ret = evaluate_policy(
+        random_env, random_policy(random_env), num_episodes=32, max_steps=50
+    )[0]
+
+    def normalized(ret, e=expert_ret, r=random_ret):
+        return (ret - r) / (e - r)
+
+    results[arm] = {
+        "expert": expert_ret,
+        "random": random_ret,
+        "latent policy + source decoder": normalized(score(arm, actor, cvaes["source"])),
+        "latent policy + target decoder": normalized(score(arm, actor, cvaes["target"])),
+    }
+for arm, row in results.items():
+    print(arm, {k: round(v, 3) for k, v in row.items()})
+
+# %%
+# The bars show normalized returns (expert 1, random 0) on each arm. On the source
+# arm, the source decoder is the policy that was trained. On the target arm, the
+# question is whether the new decoder recovers what the unchanged source policy
+# loses.
+
+import matplotlib.pyplot as plt
+
+labels = ["latent policy + source decoder", "latent policy + target decoder"]
+fig, ax = plt.subplots(figsize=(6.5, 3.5))
+for i, arm in enumerate(ARMS):
+    ax.bar(
+        [x + 0.38 * i for x in range(2)],
+        [results[arm][k] for k in labels],
+        width=0.36,
+        label=f"{arm} arm",
+    )
+ax.set_xticks([0.19, 1.19], ["source decoder", "new (target) decoder"])
+ax.axhline(1.0, color="k", ls="--", lw=1)
+ax.set_ylabel("normalized return")
+ax.legend()
+fig.tight_layout()
+
+# %%
+# With these budgets (8,000 source frames, 2,000 CVAE steps) the outcome depends
+# on the seed: a new CVAE trained from scratch need not place its latents where the
+# source CVAE did, and nothing in the paper's recipe aligns the two spaces. Rerun
+# with other seeds before drawing conclusions.
