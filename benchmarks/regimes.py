@@ -81,28 +81,29 @@ def cmd_report(args) -> None:
     marks = [5, 10, 15, 20]
     lines = [
         "| regime | env frames | SAC updates | env frames/s | "
-        + " | ".join(f"best by {m} min" for m in marks)
+        + " | ".join(f"at {m} min" for m in marks)
         + " | final |",
         "|---|---|---|---|" + "---|" * len(marks) + "---|",
     ]
     for regime, (summary, cols) in runs.items():
         walls, norms = cols["wall_s"], cols["normalized_return"]
         best = []
-        for m in marks:
+        for m in marks:  # the last evaluation done by minute m
             reached = [n for w, n in zip(walls, norms, strict=True) if w <= m * 60]
-            best.append(f"{max(reached):.3f}" if reached and walls[-1] >= m * 60 else "-")
+            best.append(f"{reached[-1]:.3f}" if reached and walls[-1] >= m * 60 else "-")
         rate = summary["env_frames"] / summary["total_wall_s"]
         lines.append(
             f"| `{regime}` | {summary['env_frames']:,} | {summary['sac_updates']:,} | {rate:.0f} | "
             + " | ".join(best)
-            + f" | {summary['normalized_return']:.3f} |"
+            + f" | {summary['normalized_return']:.3f} (best after frame 0: {max(norms[1:]):.3f}) |"
         )
     first = next(iter(runs.values()))[0]
     text = (
         f"{first['algo']} on {first['env']}, seed {first['seed']}, both regimes started together, "
         f"one torch thread each on this 2-core machine, each stopped after its wall budget "
         f"(`max_wall_s`; wall time counts the whole run, CVAE pre-training included). "
-        "'best by m min': best normalized return among the evaluations done by minute m. "
+        "'at m min': normalized return of the last evaluation done by minute m "
+        "(5 deterministic episodes). "
         "One seed: indicative only.\n\n" + "\n".join(lines) + "\n"
     )
     (args.out / "table.md").write_text(text)
@@ -126,6 +127,7 @@ def _plot(path: Path, runs) -> None:
             label=regime,
         )
         axes[1].plot(cols["env_frames"], cols["normalized_return"], marker="o", ms=3, label=regime)
+    axes[1].xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
     axes[0].set_xlabel("wall-clock minutes (whole run)")
     axes[1].set_xlabel("env frames")
     for ax in axes:

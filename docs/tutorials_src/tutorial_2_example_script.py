@@ -50,19 +50,19 @@ print(
 # %%
 # A small run
 # -----------
-# A budget small enough for a tutorial: ArmReach with 6 joints, 4,000 env frames,
+# A budget small enough for a tutorial: ArmReach with 6 joints, 3,000 env frames,
 # small networks and no ``torch.compile`` (compiling pays off only on longer runs).
 
 TINY = [
     "env=ArmReach-6",
     "num_demos=32",
-    "total_frames=4000",
+    "total_frames=3000",
     "init_random_frames=1000",
-    "cvae_iterations=1000",
+    "cvae_iterations=800",
     "eval_every_frames=1000",
     "eval_episodes=16",
-    "actor_cells=128,128",
-    "critic_cells=128,128",
+    "actor_cells=64,64",
+    "critic_cells=64,64",
     "compile=false",
     "progress=false",
 ]
@@ -139,6 +139,6 @@ ax.legend()
 fig.tight_layout()
 
 # %%
-# One seed and 4,000 frames say little about which method is better; the
+# One seed and 3,000 frames say little about which method is better; the
 # benchmarks (``benchmarks/arm_reach_table.py``, ``benchmarks/imitation.py``) run
 # several seeds at equal budgets, and the results page shows what they found.

@@ -7,9 +7,12 @@ The paper transfers a latent policy trained on a Panda arm to a Sawyer arm
 demonstrations, with no environment interaction, and the Sawyer policy is the
 source latent policy followed by the new decoder, :math:`h_t \\circ \\bar\\pi_s`.
 
-This tutorial does the same on ``ArmReach``: the source arm has 6 equal links,
-the target arm the same joint count with very different link lengths, so the
-source arm's joint velocities do the wrong thing on it. The pieces are the
+This tutorial does the same on ``ArmReach``: the source arm has 6 equal links;
+the target arm has the same joint count, very different link lengths and joints
+2.5 times faster, so the source arm's joint-velocity commands overshoot on it. Two
+ways to get a target decoder from 64 target demonstrations are compared: the
+paper's (a new encoder-decoder trained from scratch) and training *only* a new
+decoder behind the source encoder, which keeps the source latent coordinates. The pieces are the
 library's higher-level helpers (:func:`~torchrl_lapal.trainers.make_adversarial_updater`,
 :class:`~torchrl_lapal.trainers.SACUpdater`, :class:`~torchrl_lapal.trainers.ImitationStep`)
 instead of the hand-written loop of the first tutorial. It takes about two minutes
@@ -37,7 +40,7 @@ torch.set_num_threads(2)
 N = 6
 ARMS = {
     "source": {"link_lengths": [1 / N] * N},
-    "target": {"link_lengths": [0.35, 0.25, 0.18, 0.12, 0.06, 0.04]},
+    "target": {"link_lengths": [0.35, 0.25, 0.18, 0.12, 0.06, 0.04], "max_joint_speed": 2.5},
 }
 
 
@@ -58,13 +61,32 @@ obs_dim = demos["source"]["observation"].shape[-1]
 
 def new_cvae(arm: str) -> ActionCVAE:
     """An encoder-decoder trained on one arm's demonstrations only."""
-    cvae = ActionCVAE(obs_dim, N, latent_dim=2, num_cells=(128, 128))
-    metrics = train_cvae(cvae, demos[arm], iterations=2_000, progress=False)
+    cvae = ActionCVAE(obs_dim, N, latent_dim=2, num_cells=(64, 64))
+    metrics = train_cvae(cvae, demos[arm], iterations=1_500, progress=False)
     print(f"{arm} CVAE: reconstruction MSE {metrics['reconstruction_mse']:.4f}")
     return cvae.eval().requires_grad_(False)
 
 
 cvaes = {arm: new_cvae(arm) for arm in ARMS}
+
+# %%
+# The second target decoder: a copy of the source CVAE whose encoder stays frozen
+# and whose decoder is re-initialised and trained on the target demonstrations.
+# :func:`~torchrl_lapal.trainers.train_cvae` optimises only parameters that require
+# a gradient.
+
+import copy
+
+decoder_only = copy.deepcopy(cvaes["source"]).requires_grad_(False)
+for layer in decoder_only.decoder.modules():
+    if isinstance(layer, torch.nn.Linear):
+        layer.reset_parameters()
+decoder_only.decoder.requires_grad_(True)
+metrics = train_cvae(decoder_only, demos["target"], iterations=1_500, progress=False)
+print(
+    f"new decoder behind the source encoder: reconstruction MSE {metrics['reconstruction_mse']:.4f}"
+)
+decoder_only.eval().requires_grad_(False)
 
 # %%
 # Task-agnostic LAPAL on the source arm
@@ -86,15 +108,15 @@ from torchrl_lapal.trainers import ImitationStep, SACUpdater, make_adversarial_u
 cvae = cvaes["source"]
 env = TransformedEnv(arm_env("source", 8, 2), LatentActionTransform(cvae))
 latent_spec = env.action_spec[0]
-actor = make_sac_actor(obs_dim, latent_spec, num_cells=(128, 128))
+actor = make_sac_actor(obs_dim, latent_spec, num_cells=(64, 64))
 sac = FastSACLoss(
     actor,
-    make_sac_critic(obs_dim, 2, num_cells=(128, 128)),
+    make_sac_critic(obs_dim, 2, num_cells=(64, 64)),
     action_spec=latent_spec,
     alpha_init=0.05,
 )
 sac.make_value_estimator(gamma=0.99)
-disc = Discriminator(obs_dim, 2, num_cells=(128, 128))
+disc = Discriminator(obs_dim, 2, num_cells=(64, 64))
 adversarial = make_adversarial_updater(
     disc, demos["source"], cvae=cvae, lr=3e-4, update_every_frames=4, max_updates_per_call=1
 )
@@ -107,13 +129,13 @@ sac_step = SACUpdater(
 replay = TensorDictReplayBuffer(storage=LazyTensorStorage(20_000), batch_size=256)
 step = ImitationStep(sac_step, UniformStorageSampler(replay, 256).sample, adversarial)
 
-collector = Collector(env, actor, frames_per_batch=64, total_frames=8_000, init_random_frames=1_000)
+collector = Collector(env, actor, frames_per_batch=64, total_frames=6_016, init_random_frames=1_024)
 frames = 0
 for data in collector:
     data = adversarial.encode(data.reshape(-1))  # the frozen encoder's latent, once
     replay.extend(data.select(*TRANSITION_KEYS, ("next", "env_action"), "latent_action"))
     frames += data.numel()
-    if frames >= 1_000:
+    if frames > 1_024:
         for _ in range(data.numel()):
             step(frames)
     collector.update_policy_weights_()
@@ -123,11 +145,11 @@ print(f"{frames} frames, {sac_step.num_updates} SAC updates, {adversarial.num_up
 # %%
 # Transfer: the same latent policy, a new decoder
 # -----------------------------------------------
-# On the target arm we compare four policies over the same 32 evaluation episodes:
-# its own expert, a random policy, the *source policy* (latent policy + source
-# decoder, what one would get by running the source robot's policy unchanged), and
-# the *transferred policy* (latent policy + the decoder trained on the target arm's
-# demonstrations). Neither of the last two has seen a target-arm transition.
+# On each arm we score, over the same 32 evaluation episodes, its own expert, a
+# random policy and the latent policy behind three decoders: the source decoder
+# (on the target arm: the source robot's policy run unchanged), the new CVAE's
+# decoder (the paper's transfer) and the new decoder behind the source encoder.
+# None of them has seen a target-arm transition.
 
 
 def score(arm: str, policy, decoder: ActionCVAE | None = None) -> float:
@@ -152,7 +174,8 @@ for arm in ARMS:
         "expert": expert_ret,
         "random": random_ret,
         "latent policy + source decoder": normalized(score(arm, actor, cvaes["source"])),
-        "latent policy + target decoder": normalized(score(arm, actor, cvaes["target"])),
+        "latent policy + new CVAE": normalized(score(arm, actor, cvaes["target"])),
+        "latent policy + new decoder only": normalized(score(arm, actor, decoder_only)),
     }
 for arm, row in results.items():
     print(arm, {k: round(v, 3) for k, v in row.items()})
@@ -165,23 +188,29 @@ for arm, row in results.items():
 
 import matplotlib.pyplot as plt
 
-labels = ["latent policy + source decoder", "latent policy + target decoder"]
-fig, ax = plt.subplots(figsize=(6.5, 3.5))
+labels = [
+    "latent policy + source decoder",
+    "latent policy + new CVAE",
+    "latent policy + new decoder only",
+]
+fig, ax = plt.subplots(figsize=(7, 3.5))
 for i, arm in enumerate(ARMS):
     ax.bar(
-        [x + 0.38 * i for x in range(2)],
+        [x + 0.38 * i for x in range(3)],
         [results[arm][k] for k in labels],
         width=0.36,
         label=f"{arm} arm",
     )
-ax.set_xticks([0.19, 1.19], ["source decoder", "new (target) decoder"])
+ax.set_xticks([0.19, 1.19, 2.19], ["source decoder", "new CVAE (paper)", "new decoder only"])
 ax.axhline(1.0, color="k", ls="--", lw=1)
 ax.set_ylabel("normalized return")
 ax.legend()
 fig.tight_layout()
 
 # %%
-# With these budgets (8,000 source frames, 2,000 CVAE steps) the outcome depends
-# on the seed: a new CVAE trained from scratch need not place its latents where the
-# source CVAE did, and nothing in the paper's recipe aligns the two spaces. Rerun
-# with other seeds before drawing conclusions.
+# What to read from it: the decoders trained on the target arm have never seen
+# the latent policy's outputs, only target demonstrations. A new CVAE trained from
+# scratch is free to lay out its latent space differently from the source CVAE,
+# while the decoder-only variant inherits the source encoder's coordinates. The
+# printed numbers are this build's single seed with small budgets; rerun with other
+# seeds before drawing conclusions.
