@@ -12,7 +12,7 @@ with plain Adam optimisers.
 
 The task is ``ArmReach``: a planar arm with 6 joints reaches a random target; an
 analytic inverse-kinematics expert provides the demonstrations. It runs in about a
-minute on a laptop CPU.
+few minutes on a laptop CPU.
 """
 
 # %%
@@ -51,7 +51,7 @@ from torchrl_lapal import ActionCVAE
 from torchrl_lapal.trainers import train_cvae
 
 obs_dim = demos["observation"].shape[-1]
-cvae = ActionCVAE(obs_dim, NUM_JOINTS, latent_dim=2, num_cells=(128, 128))
+cvae = ActionCVAE(obs_dim, NUM_JOINTS, latent_dim=2, num_cells=(64, 64))
 print(train_cvae(cvae, demos, iterations=1500, progress=False))
 cvae.eval().requires_grad_(False)
 
@@ -93,9 +93,9 @@ from torchrl_lapal import Discriminator, DiscriminatorLoss, FastSACLoss
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 
 latent_spec = env.action_spec[0]
-actor = make_sac_actor(obs_dim, latent_spec, num_cells=(128, 128))
-critic = make_sac_critic(obs_dim, 2, num_cells=(128, 128))
-disc = Discriminator(obs_dim, 2, num_cells=(128, 128))
+actor = make_sac_actor(obs_dim, latent_spec, num_cells=(64, 64))
+critic = make_sac_critic(obs_dim, 2, num_cells=(64, 64))
+disc = Discriminator(obs_dim, 2, num_cells=(64, 64))
 sac_loss = FastSACLoss(actor, critic, action_spec=latent_spec, alpha_init=0.05)
 sac_loss.make_value_estimator(gamma=0.99)
 disc_loss = DiscriminatorLoss(disc)

@@ -15,7 +15,7 @@ paper's (a new encoder-decoder trained from scratch) and training *only* a new
 decoder behind the source encoder, which keeps the source latent coordinates. The pieces are the
 library's higher-level helpers (:func:`~torchrl_lapal.trainers.make_adversarial_updater`,
 :class:`~torchrl_lapal.trainers.SACUpdater`, :class:`~torchrl_lapal.trainers.ImitationStep`)
-instead of the hand-written loop of the first tutorial. It takes about two minutes
+instead of the hand-written loop of the first tutorial. It takes a few minutes
 on a laptop CPU; with these small budgets the numbers vary with the seed.
 """
 
