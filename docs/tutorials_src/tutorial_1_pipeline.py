@@ -11,7 +11,7 @@ every sample with :class:`~torchrl_lapal.DiscriminatorReward`, and the losses
 with plain Adam optimisers.
 
 The task is ``ArmReach``: a planar arm with 6 joints reaches a random target; an
-analytic inverse-kinematics expert provides the demonstrations. It runs in about a
+analytic inverse-kinematics expert provides the demonstrations. It runs in a
 few minutes on a laptop CPU.
 """
 
