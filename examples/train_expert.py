@@ -114,15 +114,15 @@ def main(cfg: Config) -> dict:
     loss.make_value_estimator(gamma=cfg.gamma)
     flags = {"auto": "auto", "true": True, "false": False}
     sac_step = SACUpdater(loss, lr=cfg.lr, tau=cfg.tau, compile=flags[str(cfg.compile).lower()])
-    # Evaluations are raw returns (expert 1 / random 0 normalisation does not apply here).
-    curve = EvalCurve(out / "eval.csv", expert_return=1.0, random_return=0.0)
+    # Raw returns: there are no expert/random references to normalise with here.
+    curve = EvalCurve(out / "eval.csv", expert_return=None, random_return=None)
     best, wall_before = -float("inf"), 0.0
     if ckpt is not None:
         wall_before = ckpt["wall_s"]
         loss.load_state_dict(ckpt["loss"])
         sac_step.load_state_dict(ckpt["sac_step"])
         torch.set_rng_state(ckpt["torch_rng"])
-        curve.rows = [r for r in EvalCurve.read(out / "eval.csv") if r[0] <= frames]
+        curve.restore(frames)
         best = ckpt["best_return"]
         print(f"[{cfg.env}] resumed at {frames} env frames, best return {best:.1f}")
     replay = TensorDictReplayBuffer(
@@ -142,6 +142,7 @@ def main(cfg: Config) -> dict:
     next_eval = (frames // cfg.eval_every_frames + 1) * cfg.eval_every_frames
     bar = tqdm(total=cfg.total_frames, initial=frames, desc=cfg.env, disable=not cfg.progress)
     t_train, credit, reached = time.time(), 0.0, False
+    updates_at_start = sac_step.num_updates
     eval_kw = {"num_episodes": cfg.eval_episodes, "max_steps": cfg.max_episode_steps}
     for data in collector if frames < cfg.total_frames else ():
         replay.extend(data.reshape(-1).select(*TRANSITION_KEYS))
@@ -165,11 +166,11 @@ def main(cfg: Config) -> dict:
                     actor, out / "best", observation_dim=obs_dim, num_cells=cfg.cells, metadata=meta
                 )
             bar.set_postfix(ret=f"{mean:.0f}", best=f"{best:.0f}")
-            ups = (sac_step.num_updates / max(time.time() - t_train, 1e-9)) if frames else 0.0
+            ups = (sac_step.num_updates - updates_at_start) / max(time.time() - t_train, 1e-9)
             print(
                 f"[{cfg.env}] {frames} frames: return {mean:.1f} ± {std:.1f} (best {best:.1f}), "
                 f"alpha {float(losses['alpha']) if sac_step.num_updates else float('nan'):.3f}, "
-                f"{ups:.0f} updates/s since start",
+                f"{ups:.0f} updates/s in this session",
                 flush=True,
             )
             save_checkpoint(

@@ -31,8 +31,12 @@ def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, *, title: str
     fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
     ax.plot(x, m, marker="o", label="policy (deterministic; mean ± std over episodes)")
     ax.fill_between(x, [a - b for a, b in zip(m, s)], [a + b for a, b in zip(m, s)], alpha=0.25)
-    ax.axhline(cols["expert_return"][0], color="k", ls="--", label="expert")
-    ax.axhline(cols["random_return"][0], color="gray", ls=":", label="random")
+    for key, style in (("expert_return", "--"), ("random_return", ":")):
+        ref = cols.get(key, [float("nan")])[0]
+        if ref == ref:  # absent (NaN) for expert training, which has no references
+            ax.axhline(
+                ref, color="k" if key == "expert_return" else "gray", ls=style, label=key[:-7]
+            )
     ax.set_xlabel("env frames")
     ax.set_ylabel("return")
     ax.set_title(title, fontsize=9)

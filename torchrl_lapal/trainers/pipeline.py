@@ -373,7 +373,9 @@ class EvalCurve:
         "env_frames,return_mean,return_std,normalized_return,expert_return,random_return,wall_s"
     )
 
-    def __init__(self, path: str | Path, *, expert_return: float, random_return: float) -> None:
+    def __init__(
+        self, path: str | Path, *, expert_return: float | None, random_return: float | None
+    ) -> None:
         self.path = Path(path)
         self.expert_return = expert_return
         self.random_return = random_return
@@ -382,16 +384,22 @@ class EvalCurve:
         self.walls: list[float | None] = []
 
     def normalized(self, ret: float) -> float:
-        """``(ret - random) / (expert - random)``."""
+        """``(ret - random) / (expert - random)``; NaN without reference returns (expert training)."""
+        if self.expert_return is None or self.random_return is None:
+            return float("nan")
         return (ret - self.random_return) / (self.expert_return - self.random_return)
 
     def add(self, frames: int, mean: float, std: float, wall_s: float | None = None) -> None:
         """Appends an evaluation and rewrites the CSV (small, so a crash loses nothing)."""
         self.rows.append((int(frames), float(mean), float(std)))
         self.walls.append(None if wall_s is None else float(wall_s))
+
+        def cell(x: float | None, fmt: str = ".4f") -> str:  # unknown values stay empty
+            return "" if x is None or x != x else format(x, fmt)
+
         lines = [self.HEADER] + [
-            f"{f},{m:.4f},{s:.4f},{self.normalized(m):.4f},{self.expert_return:.4f},"
-            f"{self.random_return:.4f},{'' if w is None else f'{w:.1f}'}"
+            f"{f},{m:.4f},{s:.4f},{cell(self.normalized(m))},{cell(self.expert_return)},"
+            f"{cell(self.random_return)},{cell(w, '.1f')}"
             for (f, m, s), w in zip(self.rows, self.walls, strict=True)
         ]
         self.path.write_text("\n".join(lines) + "\n")
