@@ -104,7 +104,9 @@ def cmd_report(args) -> None:
         f"(`max_wall_s`; wall time counts the whole run, CVAE pre-training included). "
         "'at m min': normalized return of the last evaluation done by minute m "
         "(5 deterministic episodes). "
-        "One seed: indicative only.\n\n" + "\n".join(lines) + "\n"
+        "One seed: indicative only.\n\n" + "\n".join(lines) + "\n\n"
+        "Each run's options are in `runs/<run>/config.json` (committed with its `eval.csv` "
+        "and `summary.json`).\n"
     )
     (args.out / "table.md").write_text(text)
     print(text)
