@@ -48,6 +48,7 @@ autosummary_generate = True
 autosummary_imported_members = True
 autodoc_default_options = {"members": True, "show-inheritance": True, "inherited-members": False}
 autodoc_member_order = "bysource"
+add_module_names = False
 autodoc_typehints = "description"
 autodoc_typehints_format = "short"
 napoleon_google_docstring = True

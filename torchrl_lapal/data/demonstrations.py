@@ -24,6 +24,7 @@ FORMAT_VERSION = 1
 _METADATA = "demonstrations.json"
 _DATA = "data"
 # What one transition holds for SAC and the discriminator; replay buffers store these.
+#: The keys of a stored transition (demonstrations and the example's replay buffer).
 TRANSITION_KEYS = (
     "observation",
     "action",

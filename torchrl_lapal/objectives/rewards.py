@@ -25,6 +25,7 @@ import torch.nn.functional as F
 
 __all__ = ["REWARD_FORMS", "logits_to_reward"]
 
+#: Names accepted by :func:`logits_to_reward` (``"softplus"`` is an alias of ``"log_d"``).
 REWARD_FORMS = ("gail", "log_d", "softplus", "airl")
 
 

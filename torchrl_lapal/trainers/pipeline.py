@@ -205,6 +205,7 @@ def train_cvae(
     return {"reconstruction_mse": mse, "kl": kl}
 
 
+#: The two LAPAL modes: frozen CVAE, or encoder and decoder trained inside the game.
 LAPAL_MODES = ("task_agnostic", "task_aware")
 
 
