@@ -359,3 +359,30 @@ def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
     table = (tmp_path / "table.md").read_text()
     assert "| lapal |" in table and "| gail |" in table and "(n=1)" in table
     assert (tmp_path / "curves.png").stat().st_size > 1000
+
+
+def test_regimes_report_tabulates_return_by_wall_clock(tmp_path):
+    """``benchmarks/regimes.py report``: per regime, the last evaluation done by each minute mark."""
+    for regime, norms in (("8envs_utd0.125", [0.1, 0.3, 0.5]), ("1env_utd1", [0.1, 0.4, 0.2])):
+        run = tmp_path / "runs" / f"HalfCheetah-v5__lapal__{regime}"
+        run.mkdir(parents=True)
+        summary = {"algo": "lapal", "env": "HalfCheetah-v5", "seed": 0, "env_frames": 3000}
+        summary |= {"sac_updates": 100, "total_wall_s": 1500.0, "normalized_return": norms[-1]}
+        (run / "summary.json").write_text(json.dumps(summary))
+        rows = [
+            "env_frames,return_mean,return_std,normalized_return,expert_return,random_return,wall_s"
+        ]
+        for i, (n, wall) in enumerate(zip(norms, (10.0, 350.0, 1500.0))):
+            rows.append(f"{1000 * i},0,0,{n},1,0,{wall}")
+        (run / "eval.csv").write_text("\n".join(rows) + "\n")
+    script = str(ROOT / "benchmarks" / "regimes.py")
+    proc = subprocess.run(
+        [sys.executable, script, "report", "--out", str(tmp_path)], capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    table = (tmp_path / "table.md").read_text()
+    # Evaluations at 10 s, 350 s and 1500 s: by minute 5 only the first is done, by minutes
+    # 10-20 the second; the third (25 min) is the final one.
+    assert "| `8envs_utd0.125` | 3,000 | 100 | 2 | 0.100 | 0.300 | 0.300 | 0.300 | 0.500" in table
+    assert "| `1env_utd1` | 3,000 | 100 | 2 | 0.100 | 0.400 | 0.400 | 0.400 | 0.200" in table
+    assert (tmp_path / "curves.png").stat().st_size > 1000
