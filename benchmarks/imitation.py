@@ -178,8 +178,10 @@ def cmd_report(args) -> None:
         cells = []
         for b in budgets:
             v = at_budget(curves, b).get(algo, [])
-            sd = statistics.pstdev(v) if len(v) > 1 else 0.0
-            cells.append(f"{statistics.mean(v):.3f} ± {sd:.3f} (n={len(v)})" if v else "-")
+            if len(v) > 1:
+                cells.append(f"{statistics.mean(v):.3f} ± {statistics.pstdev(v):.3f} (n={len(v)})")
+            else:  # one seed has no spread to report
+                cells.append(f"{v[0]:.3f} (n=1)" if v else "-")
         lines.append(f"| {algo} | " + " | ".join(cells) + " |")
     walls = [float(r["wall_s"]) for r in results]
     if walls:
@@ -213,9 +215,10 @@ def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> N
     ax.axhline(1.0, color="k", ls="--", lw=0.8, label="expert")
     ax.set_title(", ".join(envs))
     ax.set_xlabel("env frames")
+    ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
     ax.set_ylabel("normalized return")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
