@@ -84,7 +84,6 @@ sphinx_gallery_conf = {
 # ---- HTML ---------------------------------------------------------------------------------
 html_theme = "furo"
 html_title = f"torchrl_lapal {release}"
-html_static_path = ["_static"]
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
 suppress_warnings = ["myst.header"]
