@@ -53,7 +53,7 @@ from torchrl_lapal.trainers import train_cvae
 obs_dim = demos["observation"].shape[-1]
 cvae = ActionCVAE(obs_dim, NUM_JOINTS, latent_dim=2, num_cells=(64, 64))
 print(train_cvae(cvae, demos, iterations=1500, progress=False))
-cvae.eval().requires_grad_(False)
+cvae = cvae.eval().requires_grad_(False)
 
 # %%
 # The env: ``LatentActionTransform`` among other transforms

@@ -86,7 +86,7 @@ metrics = train_cvae(decoder_only, demos["target"], iterations=1_500, progress=F
 print(
     f"new decoder behind the source encoder: reconstruction MSE {metrics['reconstruction_mse']:.4f}"
 )
-decoder_only.eval().requires_grad_(False)
+decoder_only = decoder_only.eval().requires_grad_(False)
 
 # %%
 # Task-agnostic LAPAL on the source arm
