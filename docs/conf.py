@@ -83,6 +83,10 @@ sphinx_gallery_conf = {
 
 # ---- HTML ---------------------------------------------------------------------------------
 html_theme = "furo"
+html_static_path = ["_static"]
+# MathJax 3.2.2 (Apache-2.0, from the npm registry) is shipped with the site, so the
+# maths renders offline too; its SVG build needs no font files.
+mathjax_path = "mathjax/tex-svg.js"
 html_title = f"torchrl_lapal {release}"
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
