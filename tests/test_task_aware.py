@@ -97,6 +97,17 @@ class Pipeline:
         return td
 
 
+def _disc_data(run: Pipeline, batch: TensorDict, expert: TensorDict) -> TensorDict:
+    """The discriminator loss's input: an expert batch and the agent batch at the updater's keys."""
+    return TensorDict(
+        expert_observation=expert["observation"],
+        expert_action=expert["action"],
+        agent_observation=batch["observation"],
+        agent_action=batch.get(run.updater.agent_keys[1]),
+        batch_size=[B],
+    )
+
+
 def _reached(groups: dict[str, list[torch.Tensor]]) -> set[str]:
     """The groups in which some tensor got a non-zero gradient."""
     return {
@@ -130,17 +141,7 @@ def test_gradient_routing_per_parameter_group(mode):
     run = Pipeline(mode)
     groups = run.groups()
     batch = run.agent_batch()
-    expert = run.updater.expert_buffer.sample()
-    data = TensorDict(
-        {
-            "expert_observation": expert["observation"],
-            "expert_action": expert["action"],
-            "agent_observation": batch["observation"],
-            "agent_action": batch.get(run.updater.agent_keys[1]),
-        },
-        batch_size=[B],
-    )
-    out = run.updater.loss(data)
+    out = run.updater.loss(_disc_data(run, batch, run.updater.expert_buffer.sample()))
     sum(v for k, v in out.items() if k.startswith("loss_")).backward()
     assert _reached(groups) == DISC_REACHES[mode]
 
@@ -247,14 +248,7 @@ def test_consistency_terms_reach_only_their_network_and_reduce_reconstruction():
     out["loss_decoder"].backward()
     assert _reached(groups) == {"decoder"}
     _zero_grads(groups)
-    expert = run.updater.expert_buffer.sample()
-    data = TensorDict(
-        expert_observation=expert["observation"],
-        expert_action=expert["action"],
-        agent_observation=batch["observation"],
-        agent_action=batch["next", "env_action"],
-        batch_size=[B],
-    )
+    data = _disc_data(run, batch, run.updater.expert_buffer.sample())
     run.updater.loss(data)["loss_encoder_consistency"].backward()
     assert _reached(groups) == {"encoder"}
     # Training the decoder on its consistency term alone lowers the reconstruction error.
@@ -296,15 +290,8 @@ def test_rewards_use_the_current_encoder_for_expert_and_agent():
     torch.testing.assert_close(after, expected)
     # The discriminator loss encodes expert and agent env actions with that same encoder.
     expert = run.updater.expert_buffer.sample()
-    data = TensorDict(
-        expert_observation=expert["observation"],
-        expert_action=expert["action"],
-        agent_observation=obs,
-        agent_action=act,
-        batch_size=[B],
-    )
     with torch.no_grad():
-        out = run.updater.loss(data)
+        out = run.updater.loss(_disc_data(run, batch, expert))
         logits_e = run.disc(
             expert["observation"], run.cvae.encode(expert["observation"], expert["action"])
         )

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from typing import cast
 
 import torch
 import torch.nn.functional as F
@@ -349,46 +350,17 @@ class FastSACLoss(SACLoss):
         next_noise: Tensor,
         noise: Tensor,
         gamma: float | None = None,
+        *,
+        to_critic: Callable[[Tensor, Tensor], Tensor] | None = None,
     ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """The SAC losses on plain tensors: ``(loss_actor, loss_qvalue, loss_alpha, alpha, entropy)``.
 
         ``reward`` and ``terminated`` have shape ``[B]`` or ``[B, 1]``; ``next_noise``
         and ``noise`` are standard-normal ``[B, action_dim]`` draws for the next and
         the current action; ``gamma`` defaults to the value estimator's. Differentiable in the parameter lists and ``log_alpha``;
-        each loss's gradient reaches only its own parameters.
+        each loss's gradient reaches only its own parameters. ``to_critic(obs, policy_action)``,
+        if given, maps a policy sample to the action the critic reads (a decoder).
         """
-        return self._sac_losses(
-            actor_params,
-            critic_params,
-            target_params,
-            log_alpha,
-            observation,
-            action,
-            reward,
-            next_observation,
-            terminated,
-            next_noise,
-            noise,
-            gamma,
-        )
-
-    def _sac_losses(
-        self,
-        actor_params: Sequence[Tensor],
-        critic_params: Sequence[Tensor],
-        target_params: Sequence[Tensor],
-        log_alpha: Tensor,
-        observation: Tensor,
-        action: Tensor,
-        reward: Tensor,
-        next_observation: Tensor,
-        terminated: Tensor,
-        next_noise: Tensor,
-        noise: Tensor,
-        gamma: float | None,
-        to_critic: Callable[[Tensor, Tensor], Tensor] | None = None,
-    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
-        """SAC losses; ``to_critic(obs, policy_action)`` maps a policy sample to the critic's action."""
         batch = observation.shape[0]
         gamma = self.discount() if gamma is None else gamma
         reward = reward.reshape(batch)
@@ -436,16 +408,28 @@ class FastSACLoss(SACLoss):
         :class:`~torchrl_lapal.trainers.SACUpdater` differentiates.
         """
         log_alpha = params["alpha"][0] if "alpha" in params else self.log_alpha
+        obs, action, reward, next_obs, terminated = (cast(Tensor, t) for t in tensors[:5])
         return self.functional_losses(
             params["actor"],
             params["critic"],
             targets,
             log_alpha,
-            *tensors,  # type: ignore[arg-type]
+            obs,
+            action,
+            reward,
+            next_obs,
+            terminated,
             next_noise,
             noise,
             gamma=gamma,
-        )  # type: ignore[call-arg, misc]
+            to_critic=self._to_critic(params),
+        )
+
+    def _to_critic(
+        self, params: Mapping[str, Sequence[Tensor]]
+    ) -> Callable[[Tensor, Tensor], Tensor] | None:
+        """Map from a policy sample to the critic's action; ``None``: the critic reads the sample."""
+        return None
 
     def draw_noise(self, observation: Tensor) -> tuple[Tensor, Tensor]:
         """Standard-normal noise for the next and the current action, in ``SACLoss``'s draw order."""

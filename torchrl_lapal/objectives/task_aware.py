@@ -52,9 +52,8 @@ checks this per parameter group.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import cast
 
 import torch
 from tensordict import TensorDictBase
@@ -233,6 +232,12 @@ class TaskAwareSACLoss(FastSACLoss):
             latent, _, _ = self.cvae.sample_latent(expert_obs, expert_action)
         return (*tensors, expert_obs, latent, expert_action.to(latent.dtype))
 
+    def _to_critic(
+        self, params: Mapping[str, Sequence[Tensor]]
+    ) -> Callable[[Tensor, Tensor], Tensor]:
+        decoder = params["decoder"]
+        return lambda obs, latent: self.decode(decoder, obs, latent)
+
     def functional_objective(
         self,
         params: Mapping[str, Sequence[Tensor]],
@@ -242,29 +247,12 @@ class TaskAwareSACLoss(FastSACLoss):
         noise: Tensor,
         gamma: float | None = None,
     ) -> tuple[Tensor, ...]:
-        obs, env_action, reward, next_obs, terminated = (cast(Tensor, t) for t in tensors[:5])
+        out = super().functional_objective(params, targets, tensors, next_noise, noise, gamma)
         expert_obs, expert_latent, expert_action = tensors[5:]
-        decoder = params["decoder"]
-        log_alpha = params["alpha"][0] if "alpha" in params else self.log_alpha
-        out = self._sac_losses(
-            params["actor"],
-            params["critic"],
-            targets,
-            log_alpha,
-            obs,
-            env_action,
-            reward,
-            next_obs,
-            terminated,
-            next_noise,
-            noise,
-            gamma,
-            to_critic=lambda o, z: self.decode(decoder, o, z),
-        )
         if expert_obs is None or expert_latent is None or expert_action is None:
-            zero = torch.zeros((), device=obs.device, dtype=out[0].dtype)
+            zero = torch.zeros((), device=out[0].device, dtype=out[0].dtype)
             return (*out, zero, zero)
-        recon = self.decode(decoder, expert_obs, expert_latent)
+        recon = self.decode(params["decoder"], expert_obs, expert_latent)
         sq_err = (recon - expert_action).pow(2).sum(-1)
         mse = sq_err.detach().mean() / expert_action.shape[-1]
         return (*out, self.consistency_weight * sq_err.mean(), mse)
