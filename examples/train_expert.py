@@ -14,8 +14,10 @@ Everything lands in ``<out_dir>`` (default ``experts/<env>``): ``checkpoint.pt``
 ``torchrl_lapal.data.load_policy``), and at the end ``expert.pt``/``expert.json``: the
 best policy re-evaluated over ``final_episodes`` deterministic episodes, with its
 env id and kwargs, training frames, wall time, seed, return mean/std and the
-command. The replay buffer is not saved; a resumed run refills it with the current
-policy before updating again.
+command. With ``save_replay=true`` (default) the filled part of the replay buffer is
+written next to the checkpoint (``replay/``, replaced atomically), so a resumed run
+continues on the same data; without it a resumed run refills its buffer with the
+current policy before updating again.
 
 SAC follows the usual MuJoCo setup (SB3/CleanRL defaults): one env, one update per
 env frame, 256x256 networks, lr 3e-4, batch 256, 10k random frames, automatic
@@ -47,8 +49,10 @@ from torchrl_lapal.trainers import (
     SACUpdater,
     evaluate_policy,
     load_checkpoint,
+    load_replay_buffer,
     make_base_env,
     save_checkpoint,
+    save_replay_buffer,
 )
 from torchrl_lapal.utils import option, run_cli
 from torchrl_lapal.viz import plot_learning_curve
@@ -84,6 +88,9 @@ class Config:
     out_dir: str | None = option(None, "output folder (default experts/<env>)")
     resume: bool = option(False, "continue out_dir from its checkpoint.pt")
     progress: bool = option(True, "progress bar")
+    save_replay: bool = option(
+        True, "write the replay buffer (<out_dir>/replay) with each checkpoint, for an exact resume"
+    )
 
 
 def main(cfg: Config) -> dict:
@@ -129,8 +136,14 @@ def main(cfg: Config) -> dict:
         storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
     )
     step = ImitationStep(sac_step, UniformStorageSampler(replay, cfg.batch_size).sample)
-    # A resumed run refills its (unsaved) buffer with the current policy before updating.
-    learning_starts = frames + (cfg.init_random_frames if ckpt is None else 10 * cfg.batch_size)
+    learning_starts = frames + cfg.init_random_frames
+    if ckpt is not None:
+        if (out / "replay").exists():
+            n = load_replay_buffer(replay, out / "replay")
+            print(f"[{cfg.env}] replay buffer restored: {n} transitions")
+            learning_starts = frames
+        else:  # a checkpoint written with save_replay=false: refill with the current policy
+            learning_starts = frames + 10 * cfg.batch_size
     collector = Collector(
         env,
         actor,
@@ -184,6 +197,8 @@ def main(cfg: Config) -> dict:
                     "wall_s": wall_before + time.time() - t_start,
                 },
             )
+            if cfg.save_replay:
+                save_replay_buffer(replay, out / "replay")
             plot_learning_curve(
                 out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {cfg.env}"
             )

@@ -293,6 +293,9 @@ def test_train_expert_writes_a_loadable_expert_and_resumes(tmp_path):
     resumed = _expert_script(tmp_path, "total_frames=800", "resume=true")
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert "resumed at 400 env frames" in resumed.stdout
+    # The first run's 400 transitions came back with the checkpoint (nothing re-collected).
+    assert "replay buffer restored: 400 transitions" in resumed.stdout
+    assert json.loads((out / "replay" / "meta.json").read_text())["length"] == 800
     rows = (out / "eval.csv").read_text().strip().splitlines()
     assert [int(r.split(",")[0]) for r in rows[1:]] == [400, 800]
     assert json.loads((out / "expert.json").read_text())["training_frames"] == 800

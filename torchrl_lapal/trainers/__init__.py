@@ -12,6 +12,7 @@ from torchrl_lapal.trainers.pipeline import (
     evaluate_policy,
     is_arm_reach,
     load_checkpoint,
+    load_replay_buffer,
     make_adversarial_updater,
     make_base_env,
     make_expert_policy,
@@ -19,6 +20,7 @@ from torchrl_lapal.trainers.pipeline import (
     make_sac_loss,
     random_policy,
     save_checkpoint,
+    save_replay_buffer,
     train_cvae,
 )
 from torchrl_lapal.trainers.sac import SACUpdater
@@ -34,6 +36,7 @@ __all__ = [
     "evaluate_policy",
     "is_arm_reach",
     "load_checkpoint",
+    "load_replay_buffer",
     "make_adversarial_updater",
     "make_base_env",
     "make_expert_policy",
@@ -41,5 +44,6 @@ __all__ = [
     "make_sac_loss",
     "random_policy",
     "save_checkpoint",
+    "save_replay_buffer",
     "train_cvae",
 ]

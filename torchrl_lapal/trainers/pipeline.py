@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -435,6 +436,74 @@ def save_checkpoint(path: str | Path, state: dict) -> None:
 def load_checkpoint(path: str | Path) -> dict:
     """Reads a checkpoint written by :func:`save_checkpoint` with ``weights_only=True``."""
     return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def save_replay_buffer(replay, path: str | Path) -> None:
+    """Writes the filled part of ``replay`` (a TensorDict replay buffer) and its write cursor.
+
+    Only the ``len(replay)`` stored transitions are written (memory-mapped tensors, not
+    the whole capacity), into a fresh folder that then replaces ``path``, so a crash
+    during the write leaves the previous copy intact. :func:`load_replay_buffer` reads
+    it back into an empty buffer of the same capacity.
+
+    Examples:
+        >>> import tempfile, torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(8))
+        >>> _ = rb.extend(TensorDict({"x": torch.arange(5.0)}, [5]))
+        >>> folder = tempfile.mkdtemp()
+        >>> save_replay_buffer(rb, f"{folder}/replay")
+        >>> rb2 = TensorDictReplayBuffer(storage=LazyTensorStorage(8))
+        >>> load_replay_buffer(rb2, f"{folder}/replay")
+        5
+        >>> rb2[:5]["x"].tolist()
+        [0.0, 1.0, 2.0, 3.0, 4.0]
+    """
+    import shutil
+
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    n = len(replay)
+    tmp.mkdir(parents=True)
+    if n:
+        replay[:n].memmap(tmp / "data")
+    meta = {"length": n, "capacity": replay.storage.max_size, "writer": replay.writer.state_dict()}
+    (tmp / "meta.json").write_text(json.dumps(meta))
+    old = path.with_name(path.name + ".old")
+    if path.exists():
+        path.replace(old)
+    tmp.replace(path)
+    if old.exists():
+        shutil.rmtree(old)
+
+
+def load_replay_buffer(replay, path: str | Path) -> int:
+    """Refills an empty ``replay`` from :func:`save_replay_buffer`'s folder; returns its length.
+
+    Raises ``ValueError`` when the buffer is not empty or its capacity differs from the
+    saved one (the write cursor would then point elsewhere).
+    """
+    from tensordict import TensorDict
+
+    path = Path(path)
+    old = path.with_name(path.name + ".old")
+    if not path.exists() and old.exists():  # a crash between the two renames
+        old.replace(path)
+    meta = json.loads((path / "meta.json").read_text())
+    if len(replay):
+        raise ValueError(f"load_replay_buffer needs an empty buffer, this one holds {len(replay)}")
+    if meta["capacity"] != replay.storage.max_size:
+        raise ValueError(
+            f"{path} was saved from a buffer of capacity {meta['capacity']}, "
+            f"this one holds {replay.storage.max_size}: use the same buffer_size"
+        )
+    if meta["length"]:
+        replay.extend(TensorDict.load_memmap(path / "data").clone())
+    replay.writer.load_state_dict(meta["writer"])
+    return int(meta["length"])
 
 
 def make_logger(
