@@ -61,7 +61,7 @@ from torchrl_lapal.trainers import (
     save_checkpoint,
     train_cvae,
 )
-from torchrl_lapal.utils import option, run_cli
+from torchrl_lapal.utils import option, run_cli, set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
 
 
@@ -97,6 +97,11 @@ class Config:
         None, "torch.compile mode, e.g. reduce-overhead (CUDA graphs on a GPU)"
     )
     threads: int = option(2, "torch CPU threads")
+    matmul_precision: str = option(
+        "ieee",
+        "float32 matmul precision: ieee (full float32), bf16 (CPU oneDNN bf16 products with "
+        "float32 accumulation, AVX512-BF16/AMX CPUs) or tf32 (CUDA)",
+    )
     num_demos: int = option(64, "expert episodes")
     demos_path: str | None = option(
         None, "demonstrations folder, loaded if it exists, else written (default <run>/demos)"
@@ -163,6 +168,7 @@ def main(cfg: Config) -> dict:
         raise ValueError("resume=true needs exp_name=<the run folder to continue>")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
+    set_matmul_precision(cfg.matmul_precision)
     t_start = time.time()
     name = cfg.exp_name or f"{cfg.env}__{label}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     run = Path(cfg.run_dir) / name
@@ -458,7 +464,8 @@ def main(cfg: Config) -> dict:
         "final_return": final,
         "normalized_return": curve.normalized(final),
         "best_normalized_return": max(curve.normalized(r) for _, r, _ in curve.rows),
-        "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}",
+        "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}, "
+        f"{cfg.matmul_precision} matmuls",
         "sac_loss": cfg.sac_loss,
         "compiled": sac_step.compiled,
         "resumed": ckpt is not None,

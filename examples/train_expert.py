@@ -54,7 +54,7 @@ from torchrl_lapal.trainers import (
     save_checkpoint,
     save_replay_buffer,
 )
-from torchrl_lapal.utils import option, run_cli
+from torchrl_lapal.utils import option, run_cli, set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
 
 
@@ -65,6 +65,11 @@ class Config:
     seed: int = option(0, "seed of torch and the envs")
     device: str = option("cpu", "torch device of networks, replay storage and sampling")
     threads: int = option(2, "torch CPU threads")
+    matmul_precision: str = option(
+        "ieee",
+        "float32 matmul precision: ieee (full float32), bf16 (CPU oneDNN bf16 products with "
+        "float32 accumulation, AVX512-BF16/AMX CPUs) or tf32 (CUDA)",
+    )
     total_frames: int = option(3_000_000, "env frames (the issue's cap per expert)")
     target_return: float | None = option(
         None, "stop early once an evaluation's mean return reaches this"
@@ -96,6 +101,7 @@ class Config:
 def main(cfg: Config) -> dict:
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
+    set_matmul_precision(cfg.matmul_precision)
     t_start = time.time()
     out = Path(cfg.out_dir or Path("experts") / cfg.env.split("-")[0].lower())
     ckpt_path = out / "checkpoint.pt"
@@ -229,7 +235,8 @@ def main(cfg: Config) -> dict:
         "deterministic": True,
         "stopped_at_target": reached,
         "command": "python examples/train_expert.py " + " ".join(map(shlex.quote, sys.argv[1:])),
-        "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}",
+        "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}, "
+        f"{cfg.matmul_precision} matmuls",
     }
     save_policy(
         policy, out / "expert", observation_dim=obs_dim, num_cells=cfg.cells, metadata=metadata
