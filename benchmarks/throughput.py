@@ -74,6 +74,7 @@ from torchrl_lapal.trainers import (
     make_adversarial_updater,
     make_base_env,
 )
+from torchrl_lapal.utils import MATMUL_PRECISIONS, set_matmul_precision
 
 DIMS = {"HalfCheetah-v5": (17, 6), "Humanoid-v5": (348, 17)}
 UPDATE_CONFIGS = (
@@ -282,11 +283,27 @@ def update_fn(
     return run_imitation
 
 
+def timed_name(config: str, precision: str) -> str:
+    """``config`` under full float32 products, ``config@precision`` otherwise."""
+    return config if precision == "ieee" else f"{config}@{precision}"
+
+
 def bench_updates(args) -> list[dict]:
     rows = []
     configs = [c for c in args.configs if c != "sb3" or has_sb3()]
     if not has_sb3():
         print("stable-baselines3 not installed: skipping sb3 (pip install -e '.[bench]')")
+    # Each config is timed under full float32 products ("ieee") and, for the configs in
+    # --precision-configs, under each other --precisions entry (key "<config>@<precision>"),
+    # all built once and timed in the same round robin.
+    timed = [(name, "ieee") for name in configs]
+    timed += [
+        (name, p)
+        for p in args.precisions
+        if p != "ieee"
+        for name in configs
+        if name in args.precision_configs
+    ]
     for env_id in args.envs:
         obs_dim, act_dim = DIMS[env_id]
         fns = {}
@@ -297,23 +314,25 @@ def bench_updates(args) -> list[dict]:
             )
             fns[name](args.warmup)  # compile, allocate, fill caches
             print(f"[{env_id}] {name}: built and warmed up in {time.perf_counter() - t0:.1f} s")
-        rates: dict[str, list[float]] = {name: [] for name in configs}
+        rates: dict[tuple[str, str], list[float]] = {key: [] for key in timed}
         for r in range(args.repeats):
-            for name, fn in fns.items():
-                t0 = time.perf_counter()
-                fn(args.updates)
-                rates[name].append(args.updates / (time.perf_counter() - t0))
+            for name, precision in timed:
+                with set_matmul_precision(precision):
+                    t0 = time.perf_counter()
+                    fns[name](args.updates)
+                    rates[(name, precision)].append(args.updates / (time.perf_counter() - t0))
             print(
                 f"[{env_id}] repeat {r + 1}/{args.repeats}: "
-                + ", ".join(f"{n} {v[-1]:.0f}" for n, v in rates.items())
+                + ", ".join(f"{timed_name(*k)} {v[-1]:.0f}" for k, v in rates.items())
             )
-        for name, values in rates.items():
+        for (name, precision), values in rates.items():
             rows.append(
                 {
                     "env_dims": env_id,
                     "obs_dim": obs_dim,
                     "act_dim": act_dim,
-                    "config": name,
+                    "config": timed_name(name, precision),
+                    "matmul_precision": precision,
                     "updates_per_s_median": round(statistics.median(values), 1),
                     "updates_per_s_min": round(min(values), 1),
                     "updates_per_s_max": round(max(values), 1),
@@ -519,7 +538,10 @@ def markdown(update_rows, loop_rows, collection_rows, machine: str, args) -> str
     if update_rows:
         lines.append(
             f"## SAC updates/s (batch 256, {'x'.join(map(str, args.cells))} actor and critics, "
-            f"median of {args.repeats} x {args.updates} updates, round robin)\n"
+            f"median of {args.repeats} x {args.updates} updates, round robin)\n\n"
+            "`<config>@bf16`: the same built step timed with float32 matrix products run by "
+            "oneDNN on bfloat16-rounded inputs (float32 accumulation; `matmul_precision=bf16`); "
+            "every other row uses full float32 products.\n"
         )
         envs = list(dict.fromkeys(r["env_dims"] for r in update_rows))
         rate = {(r["env_dims"], r["config"]): r["updates_per_s_median"] for r in update_rows}
@@ -530,8 +552,11 @@ def markdown(update_rows, loop_rows, collection_rows, machine: str, args) -> str
             for e in envs:
                 v = rate.get((e, config))
                 ratio = []
-                if ("sb3" in {c for (ee, c) in rate if ee == e}) and v is not None:
+                if (e, "sb3") in rate and v is not None:
                     ratio.append(f"{v / rate[(e, 'sb3')]:.2f}x SB3")
+                same = "sb3@" + config.split("@")[1] if "@" in config else None
+                if same and (e, same) in rate and v is not None and config != same:
+                    ratio.append(f"{v / rate[(e, same)]:.2f}x {same.replace('sb3', 'SB3')}")
                 if v is not None and (e, "torchrl_sac") in rate:
                     ratio.append(f"{v / rate[(e, 'torchrl_sac')]:.2f}x TorchRL")
                 cells.append(f"{v:.0f} ({', '.join(ratio)})" if v is not None else "-")
@@ -540,11 +565,17 @@ def markdown(update_rows, loop_rows, collection_rows, machine: str, args) -> str
             (r["env_dims"], r["config"]): [float(v) for v in r["updates_per_s_each_repeat"].split()]
             for r in update_rows
         }
+        precisions = list(dict.fromkeys(r.get("matmul_precision") or "ieee" for r in update_rows))
         for e in envs:
-            if (e, "lapal") in each and (e, "sb3") in each:
-                ratios = [a / b for a, b in zip(each[(e, "lapal")], each[(e, "sb3")], strict=True)]
+            pairs = [(timed_name("lapal", p), "sb3") for p in precisions]
+            pairs += [(timed_name("lapal", p), f"sb3@{p}") for p in precisions if p != "ieee"]
+            for ours, theirs in pairs:
+                if (e, ours) not in each or (e, theirs) not in each:
+                    continue
+                ratios = [a / b for a, b in zip(each[(e, ours)], each[(e, theirs)], strict=True)]
                 lines.append(
-                    f"\n{e} dims: LAPAL/SB3 ratio of each repeat's neighbouring timings: "
+                    f"\n{e} dims: `{ours}` / `{theirs}` ratio of each repeat's neighbouring "
+                    "timings: "
                     + ", ".join(f"{x:.2f}" for x in ratios)
                     + f" (median {statistics.median(ratios):.2f})."
                 )
@@ -589,6 +620,20 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument(
         "--configs", nargs="+", default=list(UPDATE_CONFIGS), choices=list(UPDATE_CONFIGS)
+    )
+    parser.add_argument(
+        "--precisions",
+        nargs="+",
+        default=["ieee", "bf16"] if torch.ops.mkldnn._is_mkldnn_bf16_supported() else ["ieee"],
+        choices=list(MATMUL_PRECISIONS),
+        help="float32 matmul precisions to time (default: ieee, and bf16 where the CPU has it)",
+    )
+    parser.add_argument(
+        "--precision-configs",
+        nargs="+",
+        default=["fast_sac", "lapal", "gail", "sb3"],
+        choices=list(UPDATE_CONFIGS),
+        help="configs also timed under the --precisions other than ieee",
     )
     parser.add_argument("--updates", type=int, default=300, help="updates per timed repeat")
     parser.add_argument("--warmup", type=int, default=20)

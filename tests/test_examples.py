@@ -246,6 +246,9 @@ def test_throughput_benchmark_writes_its_tables(tmp_path):
     updates = list(csv.DictReader((tmp_path / "updates.csv").open()))
     names = {r["config"] for r in updates}
     assert {"torchrl_sac", "fast_sac", "lapal", "gail", "lapal_eager"} <= names
+    if torch.ops.mkldnn._is_mkldnn_bf16_supported():  # timed again with bf16 products
+        assert {"fast_sac@bf16", "lapal@bf16", "gail@bf16"} <= names
+        assert {r["matmul_precision"] for r in updates} == {"ieee", "bf16"}
     assert all(float(r["updates_per_s_median"]) > 0 for r in updates)
     loop = list(csv.DictReader((tmp_path / "loop.csv").open()))
     assert {"torchrl_sac", "lapal", "gail"} <= {r["config"] for r in loop}

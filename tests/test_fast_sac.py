@@ -307,3 +307,32 @@ def test_compiled_step_resumes_from_a_state_dict():
     for key, value in fast.state_dict().items():
         torch.testing.assert_close(other.state_dict()[key], value, msg=key)
     assert all(float(s["step"]) == 5 for s in second.optimizer.state.values())
+
+
+@pytest.mark.skipif(
+    not torch.ops.mkldnn._is_mkldnn_bf16_supported(), reason="CPU without oneDNN bfloat16"
+)
+def test_bf16_matmul_precision_changes_products_not_losses_beyond_rounding():
+    """``matmul_precision=bf16`` rounds matmul inputs: losses move by bf16 rounding only, then restore."""
+    from torchrl_lapal.utils import set_matmul_precision
+
+    torch.manual_seed(0)
+    _, fast = _pair()
+    batch = _batch()
+    a, b = torch.randn(64, 300), torch.randn(300, 64)
+    with set_matmul_precision("ieee"):
+        exact = a @ b
+        torch.manual_seed(1)
+        ref = fast(batch)
+    with set_matmul_precision("bf16"):
+        rounded = a @ b
+        torch.manual_seed(1)
+        low = fast(batch)
+        assert torch.backends.mkldnn.matmul.fp32_precision == "bf16"
+    assert torch.backends.mkldnn.matmul.fp32_precision != "bf16"  # restored on exit
+    # bf16 inputs (8-bit mantissa): products differ, by about 2^-8 of their size.
+    err = (rounded - exact).abs().max() / exact.abs().max()
+    assert 1e-5 < err < 2e-2
+    assert not torch.equal(ref["loss_qvalue"], low["loss_qvalue"])  # the loss used bf16 products
+    for key in ("loss_actor", "loss_qvalue", "loss_alpha"):
+        torch.testing.assert_close(low[key], ref[key], rtol=3e-2, atol=3e-2)
