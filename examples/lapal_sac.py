@@ -13,8 +13,10 @@ Everything lands in ``<run_dir>/<env>__<algo>__<seed>__<time>/``: ``config.json`
 ``eval.csv``, CSV logs (or wandb with ``logger=wandb``), ``learning_curve.png``,
 ``checkpoint.pt`` and ``summary.json``. ``exp_name=<name> resume=true`` continues a
 crashed run from its last checkpoint (networks, optimisers, frame counters, torch
-RNG state and curve). The replay buffer is not saved: the current policy refills
-it on new episodes, so a resumed run is not identical to an uninterrupted one.
+RNG state and curve) and, with ``save_replay=true`` (default), the filled part of the
+agent replay buffer (``replay/``, replaced atomically at each checkpoint). A resumed
+run still draws new episodes and new random numbers, so it is not bit-identical to an
+uninterrupted one; with ``save_replay=false`` it refills an empty buffer instead.
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ from torchrl_lapal.trainers import (
     evaluate_policy,
     is_arm_reach,
     load_checkpoint,
+    load_replay_buffer,
     make_adversarial_updater,
     make_base_env,
     make_expert_policy,
@@ -59,6 +62,7 @@ from torchrl_lapal.trainers import (
     make_sac_loss,
     random_policy,
     save_checkpoint,
+    save_replay_buffer,
     train_cvae,
 )
 from torchrl_lapal.utils import option, run_cli, set_matmul_precision
@@ -147,6 +151,9 @@ class Config:
     exp_name: str | None = option(None, "run folder name (default <env>__<algo>__<seed>__<time>)")
     resume: bool = option(False, "continue <run_dir>/<exp_name> from its checkpoint.pt")
     progress: bool = option(True, "progress bars")
+    save_replay: bool = option(
+        True, "write the replay buffer (<run>/replay) with each checkpoint, restored on resume"
+    )
 
 
 def main(cfg: Config) -> dict:
@@ -363,8 +370,12 @@ def main(cfg: Config) -> dict:
         if task_aware and cfg.consistency_weight > 0
         else None,
     )
-    # A resumed run refills its (unsaved) buffer with the current policy before updating.
     learning_starts = frames + cfg.init_random_frames
+    if ckpt is not None and (run / "replay").exists():
+        restored = load_replay_buffer(replay, run / "replay")
+        print(f"[{name}] replay buffer restored: {restored} transitions")
+        learning_starts = frames
+    # Otherwise a resumed run refills its empty buffer with the current policy first.
     collector = None
     if frames < cfg.total_frames:
         collector = Collector(
@@ -438,6 +449,8 @@ def main(cfg: Config) -> dict:
                     **({"cvae": cvae.state_dict()} if cvae is not None else {}),
                 },
             )
+            if cfg.save_replay:
+                save_replay_buffer(replay, run / "replay")
             if out_of_time:
                 stopped_by_time = True
                 break

@@ -136,6 +136,7 @@ def test_example_resumes_from_its_checkpoint(tmp_path, mode):
     second = _run(tmp_path, f"mode={mode}", "resume=true", "total_frames=768")
     assert second.returncode == 0, second.stderr[-3000:]
     assert "resumed at 512 env frames" in second.stdout
+    assert "replay buffer restored: 512 transitions" in second.stdout
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["resumed"] and summary["env_frames"] >= 768
     assert summary["total_wall_s"] > summary["wall_s"]  # the first session's time counts
