@@ -21,7 +21,10 @@ current policy before updating again.
 
 SAC follows the usual MuJoCo setup (SB3/CleanRL defaults): one env, one update per
 env frame, 256x256 networks, lr 3e-4, batch 256, 10k random frames, automatic
-entropy tuning from alpha 1. The update is the compiled :class:`FastSACLoss` step
+entropy tuning from alpha 1, squared TD error for the critics (``loss_function=l2``;
+TorchRL's ``SACLoss`` defaults to ``smooth_l1``, which caps the critic's gradient for
+TD errors above 1, and MuJoCo returns make those common; the HalfCheetah expert was
+trained with ``smooth_l1``, before this option existed). The update is the compiled :class:`FastSACLoss` step
 of ``examples/lapal_sac.py`` with the env's reward.
 """
 
@@ -84,6 +87,9 @@ class Config:
     tau: float = option(0.005, "target soft-update rate")
     lr: float = option(3e-4, "actor, critic and alpha learning rate")
     alpha_init: float = option(1.0, "initial entropy coefficient (tuned automatically)")
+    loss_function: str = option(
+        "l2", "critic loss: l2 (SB3/CleanRL's squared TD error) or smooth_l1 (TorchRL's default)"
+    )
     cells: tuple[int, ...] = option((256, 256), "actor and critic hidden sizes")
     compile: str = option("auto", "compile the SAC step: auto, true or false")
     eval_every_frames: int = option(20_000, "env frames between evaluations")
@@ -123,7 +129,13 @@ def main(cfg: Config) -> dict:
     spec = eval_env.action_spec
     actor = make_sac_actor(obs_dim, spec, num_cells=cfg.cells).to(cfg.device)
     critic = make_sac_critic(obs_dim, spec.shape[-1], num_cells=cfg.cells).to(cfg.device)
-    loss = FastSACLoss(actor, critic, alpha_init=cfg.alpha_init, action_spec=spec)
+    loss = FastSACLoss(
+        actor,
+        critic,
+        alpha_init=cfg.alpha_init,
+        action_spec=spec,
+        loss_function=cfg.loss_function,
+    )
     loss.make_value_estimator(gamma=cfg.gamma)
     flags = {"auto": "auto", "true": True, "false": False}
     sac_step = SACUpdater(loss, lr=cfg.lr, tau=cfg.tau, compile=flags[str(cfg.compile).lower()])
