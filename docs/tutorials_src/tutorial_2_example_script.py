@@ -76,8 +76,9 @@ print(proc.stdout[-1200:])
 # Each run writes ``<run_dir>/<exp_name>/`` (default name
 # ``<env>__<algo>__<seed>__<time>``): the resolved config, the cached
 # demonstrations, the evaluation curve, TorchRL's CSV logs, the learning-curve plot,
-# an atomic checkpoint written at every evaluation (``resume=true`` continues from
-# it) and ``summary.json``.
+# an atomic checkpoint written at every evaluation together with the filled part of
+# the replay buffer (``replay/``; ``resume=true`` continues from both) and
+# ``summary.json``.
 
 run = runs / "lapal"
 for path in sorted(run.rglob("*")):
