@@ -75,7 +75,9 @@ class Config:
     )
     total_frames: int = option(3_000_000, "env frames (the issue's cap per expert)")
     target_return: float | None = option(
-        None, "stop early once an evaluation's mean return reaches this"
+        None,
+        "stop early once an evaluation's mean return reaches this, confirmed over "
+        "final_episodes episodes",
     )
     num_envs: int = option(1, "envs stepped together")
     frames_per_batch: int = option(1000, "frames per collector batch")
@@ -149,6 +151,14 @@ def main(cfg: Config) -> dict:
         torch.set_rng_state(ckpt["torch_rng"])
         curve.restore(frames)
         best = ckpt["best_return"]
+        # The final evaluation of the best policy (more episodes) supersedes its first estimate.
+        if (out / "expert.json").is_file() and (out / "best.json").is_file():
+            final_meta = json.loads((out / "expert.json").read_text())
+            if (
+                final_meta["best_policy_at_frames"]
+                == json.loads((out / "best.json").read_text())["frames"]
+            ):
+                best = min(best, final_meta["return_mean"])
         print(f"[{cfg.env}] resumed at {frames} env frames, best return {best:.1f}")
     replay = TensorDictReplayBuffer(
         storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
@@ -189,10 +199,26 @@ def main(cfg: Config) -> dict:
             next_eval += cfg.eval_every_frames
             mean, std = evaluate_policy(eval_env, actor, **eval_kw)
             curve.add(frames, mean, std)
-            if mean > best:
-                best = mean
+            score, score_std, episodes = mean, std, cfg.eval_episodes
+            if cfg.target_return is not None and mean >= cfg.target_return:
+                # A few episodes can reach the target by luck: confirm over final_episodes.
+                score, score_std = evaluate_policy(
+                    eval_env,
+                    actor,
+                    num_episodes=cfg.final_episodes,
+                    max_steps=cfg.max_episode_steps,
+                )
+                episodes = cfg.final_episodes
+                print(
+                    f"[{cfg.env}] {frames} frames: target check over {episodes} episodes: "
+                    f"{score:.1f} ± {score_std:.1f}",
+                    flush=True,
+                )
+            if score > best:
+                best = score
                 meta = {"env": cfg.env, "env_kwargs": env_kwargs, "frames": frames}
-                meta["return_mean"], meta["return_std"] = mean, std
+                meta["return_mean"], meta["return_std"] = score, score_std
+                meta["episodes"] = episodes
                 save_policy(
                     actor, out / "best", observation_dim=obs_dim, num_cells=cfg.cells, metadata=meta
                 )
@@ -220,7 +246,7 @@ def main(cfg: Config) -> dict:
             plot_learning_curve(
                 out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {cfg.env}"
             )
-            if cfg.target_return is not None and mean >= cfg.target_return:
+            if cfg.target_return is not None and score >= cfg.target_return:
                 reached = True
                 break
     bar.close()

@@ -393,3 +393,13 @@ def test_regimes_report_tabulates_return_by_wall_clock(tmp_path):
     assert "| `8envs_utd0.125` | 3,000 | 100 | 2 | 0.100 | 0.300 | 0.300 | 0.300 | 0.500" in table
     assert "| `1env_utd1` | 3,000 | 100 | 2 | 0.100 | 0.400 | 0.400 | 0.400 | 0.200" in table
     assert (tmp_path / "curves.png").stat().st_size > 1000
+
+
+def test_train_expert_confirms_the_target_before_stopping(tmp_path):
+    """A target reached by the few-episode evaluation is re-checked over final_episodes."""
+    proc = _expert_script(tmp_path, "total_frames=800", "target_return=-1e9")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "400 frames: target check over 2 episodes" in proc.stdout
+    meta = json.loads((tmp_path / "expert" / "expert.json").read_text())
+    assert meta["stopped_at_target"] and meta["training_frames"] == 400
+    assert json.loads((tmp_path / "expert" / "best.json").read_text())["episodes"] == 2
