@@ -40,7 +40,7 @@ def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, *, title: str
     ax.set_xlabel("env frames")
     ax.set_ylabel("return")
     ax.set_title(title, fontsize=9)
-    ax.legend(loc="lower right")
+    ax.legend(loc="best")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     out_png = Path(out_png)
