@@ -112,8 +112,9 @@ class set_matmul_precision:
     Float32 tensors, parameters and optimiser states stay float32; only the inputs of
     matrix products (``mm``, ``addmm``, ``bmm``, ``linear``, compiled or eager) are
     rounded for the multiply. ``bf16`` uses the CPU's AVX512-BF16/AMX units through
-    oneDNN: on this project's benchmark machine it made a SAC update about 1.45x
-    faster (``benchmarks/throughput/``). ``tf32`` does the same with CUDA tensor cores.
+    oneDNN: on this project's 2-core benchmark machine it made the LAPAL update 1.28x
+    faster at Humanoid-v5 sizes and 1.04x at HalfCheetah-v5 sizes, where small
+    kernels dominate (``benchmarks/throughput/``). ``tf32`` does the same with CUDA tensor cores.
     ``ieee`` restores full float32 products.
 
     Raises ``ValueError`` for an unknown precision, and for ``bf16`` on a CPU without
