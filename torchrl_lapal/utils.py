@@ -143,7 +143,7 @@ class set_matmul_precision:
                 "matmul_precision=bf16 needs a CPU with bfloat16 support in oneDNN "
                 "(AVX512-BF16 or AMX); this one has none: use ieee"
             )
-        cpu, cuda = torch.backends.mkldnn.matmul, torch.backends.cuda.matmul
+        cpu, cuda = torch.backends.mkldnn.matmul, torch.backends.cuda.matmul  # type: ignore[attr-defined]
         self.previous = (cpu.fp32_precision, cuda.fp32_precision)
         cpu.fp32_precision = "bf16" if precision == "bf16" else "ieee"
         cuda.fp32_precision = "tf32" if precision == "tf32" else "ieee"
@@ -154,5 +154,5 @@ class set_matmul_precision:
     def __exit__(self, *exc) -> None:
         import torch
 
-        cpu, cuda = torch.backends.mkldnn.matmul, torch.backends.cuda.matmul
+        cpu, cuda = torch.backends.mkldnn.matmul, torch.backends.cuda.matmul  # type: ignore[attr-defined]
         cpu.fp32_precision, cuda.fp32_precision = self.previous
