@@ -24,8 +24,8 @@ env frame, 256x256 networks, lr 3e-4, batch 256, 10k random frames, automatic
 entropy tuning from alpha 1, squared TD error for the critics (``loss_function=l2``;
 TorchRL's ``SACLoss`` defaults to ``smooth_l1``, which caps the critic's gradient for
 TD errors above 1, and MuJoCo returns make those common; the HalfCheetah expert was
-trained with ``smooth_l1``, before this option existed). The update is the compiled :class:`FastSACLoss` step
-of ``examples/lapal_sac.py`` with the env's reward.
+trained with ``smooth_l1``, before this option existed). The update is the compiled
+:class:`FastSACLoss` step of ``examples/lapal_sac.py`` with the env's reward.
 """
 
 from __future__ import annotations
