@@ -54,13 +54,13 @@ from torchrl_lapal.trainers import (
     evaluate_policy,
     is_arm_reach,
     load_checkpoint,
-    load_replay_buffer,
     make_adversarial_updater,
     make_base_env,
     make_expert_policy,
     make_logger,
     make_sac_loss,
     random_policy,
+    restore_replay,
     save_checkpoint,
     save_replay_buffer,
     train_cvae,
@@ -371,9 +371,7 @@ def main(cfg: Config) -> dict:
         else None,
     )
     learning_starts = frames + cfg.init_random_frames
-    if ckpt is not None and (run / "replay").exists():
-        restored = load_replay_buffer(replay, run / "replay")
-        print(f"[{name}] replay buffer restored: {restored} transitions")
+    if ckpt is not None and restore_replay(replay, run / "replay", frames, name):
         learning_starts = frames
     # Otherwise a resumed run refills its empty buffer with the current policy first.
     collector = None
@@ -450,7 +448,7 @@ def main(cfg: Config) -> dict:
                 },
             )
             if cfg.save_replay:
-                save_replay_buffer(replay, run / "replay")
+                save_replay_buffer(replay, run / "replay", frames=frames)
             if out_of_time:
                 stopped_by_time = True
                 break

@@ -52,8 +52,8 @@ from torchrl_lapal.trainers import (
     SACUpdater,
     evaluate_policy,
     load_checkpoint,
-    load_replay_buffer,
     make_base_env,
+    restore_replay,
     save_checkpoint,
     save_replay_buffer,
 )
@@ -166,12 +166,9 @@ def main(cfg: Config) -> dict:
     step = ImitationStep(sac_step, UniformStorageSampler(replay, cfg.batch_size).sample)
     learning_starts = frames + cfg.init_random_frames
     if ckpt is not None:
-        if (out / "replay").exists():
-            n = load_replay_buffer(replay, out / "replay")
-            print(f"[{cfg.env}] replay buffer restored: {n} transitions")
-            learning_starts = frames
-        else:  # a checkpoint written with save_replay=false: refill with the current policy
-            learning_starts = frames + 10 * cfg.batch_size
+        restored = restore_replay(replay, out / "replay", frames, cfg.env)
+        # Without the buffer (save_replay=false): refill with the current policy first.
+        learning_starts = frames if restored else frames + 10 * cfg.batch_size
     collector = Collector(
         env,
         actor,
@@ -242,7 +239,7 @@ def main(cfg: Config) -> dict:
                 },
             )
             if cfg.save_replay:
-                save_replay_buffer(replay, out / "replay")
+                save_replay_buffer(replay, out / "replay", frames=frames)
             plot_learning_curve(
                 out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {cfg.env}"
             )

@@ -6,6 +6,7 @@ import shutil
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from torchrl_lapal.data import (
     DemonstrationError,
@@ -143,3 +144,34 @@ def test_files_are_raw_tensors_and_json_only(saved):
     for f in files:
         if f.suffix != ".memmap":
             json.loads(f.read_text())  # raises on anything that is not JSON
+
+
+def test_replay_buffer_round_trip_and_stale_copies(tmp_path):
+    """save/load_replay_buffer keep contents and cursor; a copy of another checkpoint is refused."""
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_lapal.trainers import load_replay_buffer, restore_replay, save_replay_buffer
+
+    def buffer():
+        return TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+
+    rb = buffer()
+    rb.extend(TensorDict({"x": torch.arange(13.0), ("next", "y"): torch.randn(13, 2)}, [13]))
+    save_replay_buffer(rb, tmp_path / "replay", frames=13)
+    save_replay_buffer(rb, tmp_path / "replay", frames=13)  # replaces the previous copy
+    assert not (tmp_path / "replay.tmp").exists() and not (tmp_path / "replay.old").exists()
+    back = buffer()
+    assert load_replay_buffer(back, tmp_path / "replay", frames=13) == 10
+    assert torch.equal(back[:10]["x"], rb[:10]["x"])
+    assert back.writer.state_dict() == rb.writer.state_dict()  # next write overwrites the oldest
+    with pytest.raises(ValueError, match="empty buffer"):
+        load_replay_buffer(back, tmp_path / "replay")
+    with pytest.raises(ValueError, match="checkpoint at 13 env frames, not of the one at 20"):
+        load_replay_buffer(buffer(), tmp_path / "replay", frames=20)
+    with pytest.raises(ValueError, match="capacity 10"):
+        load_replay_buffer(
+            TensorDictReplayBuffer(storage=LazyTensorStorage(20)), tmp_path / "replay"
+        )
+    with pytest.warns(UserWarning, match="not restored"):
+        assert restore_replay(buffer(), tmp_path / "replay", frames=20) == 0
+    assert restore_replay(buffer(), tmp_path / "missing", frames=20) == 0

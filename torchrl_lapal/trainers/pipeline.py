@@ -438,8 +438,11 @@ def load_checkpoint(path: str | Path) -> dict:
     return torch.load(path, map_location="cpu", weights_only=True)
 
 
-def save_replay_buffer(replay, path: str | Path) -> None:
+def save_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -> None:
     """Writes the filled part of ``replay`` (a TensorDict replay buffer) and its write cursor.
+
+    ``frames`` (the env frames of the checkpoint it goes with) is stored with it, so
+    :func:`load_replay_buffer` can refuse a copy that belongs to another checkpoint.
 
     Only the ``len(replay)`` stored transitions are written (memory-mapped tensors, not
     the whole capacity), into a fresh folder that then replaces ``path``, so a crash
@@ -470,7 +473,12 @@ def save_replay_buffer(replay, path: str | Path) -> None:
     tmp.mkdir(parents=True)
     if n:
         replay[:n].memmap(tmp / "data")
-    meta = {"length": n, "capacity": replay.storage.max_size, "writer": replay.writer.state_dict()}
+    meta = {
+        "length": n,
+        "capacity": replay.storage.max_size,
+        "writer": replay.writer.state_dict(),
+        "frames": frames,
+    }
     (tmp / "meta.json").write_text(json.dumps(meta))
     old = path.with_name(path.name + ".old")
     if path.exists():
@@ -480,11 +488,13 @@ def save_replay_buffer(replay, path: str | Path) -> None:
         shutil.rmtree(old)
 
 
-def load_replay_buffer(replay, path: str | Path) -> int:
+def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -> int:
     """Refills an empty ``replay`` from :func:`save_replay_buffer`'s folder; returns its length.
 
-    Raises ``ValueError`` when the buffer is not empty or its capacity differs from the
-    saved one (the write cursor would then point elsewhere).
+    Raises ``ValueError`` when the buffer is not empty, when its capacity differs from
+    the saved one (the write cursor would then point elsewhere), or when ``frames`` is
+    given and differs from the frame count saved with the copy (a buffer left by
+    another checkpoint, e.g. an older session's).
     """
     from tensordict import TensorDict
 
@@ -495,6 +505,12 @@ def load_replay_buffer(replay, path: str | Path) -> int:
     meta = json.loads((path / "meta.json").read_text())
     if len(replay):
         raise ValueError(f"load_replay_buffer needs an empty buffer, this one holds {len(replay)}")
+    saved_frames = meta.get("frames")  # None: a copy written without it, accepted as is
+    if frames is not None and saved_frames is not None and saved_frames != frames:
+        raise ValueError(
+            f"{path} holds the replay buffer of the checkpoint at {saved_frames} env "
+            f"frames, not of the one at {frames}"
+        )
     if meta["capacity"] != replay.storage.max_size:
         raise ValueError(
             f"{path} was saved from a buffer of capacity {meta['capacity']}, "
@@ -504,6 +520,23 @@ def load_replay_buffer(replay, path: str | Path) -> int:
         replay.extend(TensorDict.load_memmap(path / "data").clone())
     replay.writer.load_state_dict(meta["writer"])
     return int(meta["length"])
+
+
+def restore_replay(replay, path: str | Path, frames: int, label: str = "") -> int:
+    """A resumed run's replay buffer: :func:`load_replay_buffer` if ``path`` holds the copy
+    written with the checkpoint at ``frames``; else 0 with a warning (nothing is loaded).
+    """
+    import warnings
+
+    if not Path(path).exists():
+        return 0
+    try:
+        n = load_replay_buffer(replay, path, frames=frames)
+    except ValueError as err:
+        warnings.warn(f"[{label}] replay buffer not restored: {err}", stacklevel=2)
+        return 0
+    print(f"[{label}] replay buffer restored: {n} transitions", flush=True)
+    return n
 
 
 def make_logger(
