@@ -114,8 +114,8 @@ class set_matmul_precision:
     rounded for the multiply. ``bf16`` uses the CPU's AVX512-BF16/AMX units through
     oneDNN: on this project's 2-core benchmark machine it made the LAPAL update 1.28x
     faster at Humanoid-v5 sizes and 1.04x at HalfCheetah-v5 sizes, where small
-    kernels dominate (``benchmarks/throughput/``). ``tf32`` does the same with CUDA tensor cores.
-    ``ieee`` restores full float32 products.
+    kernels dominate (``benchmarks/throughput/``). ``tf32`` does the same with CUDA
+    tensor cores. ``ieee`` restores full float32 products.
 
     Raises ``ValueError`` for an unknown precision, and for ``bf16`` on a CPU without
     bfloat16 support in oneDNN (it would silently be emulated, slower).
@@ -143,7 +143,7 @@ class set_matmul_precision:
                 "matmul_precision=bf16 needs a CPU with bfloat16 support in oneDNN "
                 "(AVX512-BF16 or AMX); this one has none: use ieee"
             )
-        cpu, cuda = torch.backends.mkldnn.matmul, torch.backends.cuda.matmul  # type: ignore[attr-defined]
+        cpu, cuda = _matmul_backends()
         self.previous = (cpu.fp32_precision, cuda.fp32_precision)
         cpu.fp32_precision = "bf16" if precision == "bf16" else "ieee"
         cuda.fp32_precision = "tf32" if precision == "tf32" else "ieee"
@@ -152,7 +152,12 @@ class set_matmul_precision:
         return self
 
     def __exit__(self, *exc) -> None:
-        import torch
-
-        cpu, cuda = torch.backends.mkldnn.matmul, torch.backends.cuda.matmul  # type: ignore[attr-defined]
+        cpu, cuda = _matmul_backends()
         cpu.fp32_precision, cuda.fp32_precision = self.previous
+
+
+def _matmul_backends() -> tuple[Any, Any]:
+    """The oneDNN (CPU) and CUDA matmul settings objects (torch imported lazily, like the CLI)."""
+    import torch
+
+    return torch.backends.mkldnn.matmul, torch.backends.cuda.matmul  # type: ignore[attr-defined]

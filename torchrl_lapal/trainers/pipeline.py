@@ -5,11 +5,13 @@ from __future__ import annotations
 import csv
 import json
 import re
+import shutil
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -463,8 +465,6 @@ def save_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -
         >>> rb2[:5]["x"].tolist()
         [0.0, 1.0, 2.0, 3.0, 4.0]
     """
-    import shutil
-
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     if tmp.exists():
@@ -496,8 +496,6 @@ def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -
     given and differs from the frame count saved with the copy (a buffer left by
     another checkpoint, e.g. an older session's).
     """
-    from tensordict import TensorDict
-
     path = Path(path)
     old = path.with_name(path.name + ".old")
     if not path.exists() and old.exists():  # a crash between the two renames
@@ -526,8 +524,6 @@ def restore_replay(replay, path: str | Path, frames: int, label: str = "") -> in
     """A resumed run's replay buffer: :func:`load_replay_buffer` if ``path`` holds the copy
     written with the checkpoint at ``frames``; else 0 with a warning (nothing is loaded).
     """
-    import warnings
-
     if not Path(path).exists():
         return 0
     try:
