@@ -14,7 +14,8 @@ Everything lands in ``<run_dir>/<env>__<algo>__<seed>__<time>/``: ``config.json`
 ``checkpoint.pt`` and ``summary.json``. ``exp_name=<name> resume=true`` continues a
 crashed run from its last checkpoint (networks, optimisers, frame counters, torch
 RNG state and curve) and, with ``save_replay=true`` (default), the filled part of the
-agent replay buffer (``replay/``, replaced atomically at each checkpoint). A resumed
+agent replay buffer (``replay/``: a snapshot, then each checkpoint appends only the
+transitions written since, each write crash-safe). A resumed
 run still draws new episodes and new random numbers, so it is not bit-identical to an
 uninterrupted one; with ``save_replay=false`` it refills an empty buffer instead.
 """

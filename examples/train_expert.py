@@ -15,7 +15,8 @@ Everything lands in ``<out_dir>`` (default ``experts/<env>``): ``checkpoint.pt``
 best policy re-evaluated over ``final_episodes`` deterministic episodes, with its
 env id and kwargs, training frames, wall time, seed, return mean/std and the
 command. With ``save_replay=true`` (default) the filled part of the replay buffer is
-written next to the checkpoint (``replay/``, replaced atomically), so a resumed run
+written next to the checkpoint (``replay/``: one snapshot, then only the transitions
+written since each checkpoint; crash-safe), so a resumed run
 continues on the same data; without it a resumed run refills its buffer with the
 current policy before updating again.
 

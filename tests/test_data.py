@@ -175,3 +175,93 @@ def test_replay_buffer_round_trip_and_stale_copies(tmp_path):
     with pytest.warns(UserWarning, match="not restored"):
         assert restore_replay(buffer(), tmp_path / "replay", frames=20) == 0
     assert restore_replay(buffer(), tmp_path / "missing", frames=20) == 0
+
+
+def test_replay_buffer_saves_only_new_transitions_across_wraps(tmp_path):
+    """After a snapshot each save appends only what was written since (read off the writer);
+    loading replays snapshot + segments into the same ring contents and cursor."""
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_lapal.trainers import load_replay_buffer, save_replay_buffer
+
+    counter = iter(range(10_000))
+
+    def rows(n):
+        x = torch.tensor([float(next(counter)) for _ in range(n)])
+        return TensorDict({"x": x, ("next", "y"): torch.stack([x, -x], -1)}, [n])
+
+    def buffer():
+        return TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+
+    def same(a, b):
+        assert len(a) == len(b) and a.writer.state_dict() == b.writer.state_dict()
+        assert torch.equal(a[: len(a)]["x"], b[: len(b)]["x"])
+        assert torch.equal(a[: len(a)]["next", "y"], b[: len(b)]["next", "y"])
+
+    folder = tmp_path / "replay"
+    rb = buffer()
+    rb.extend(rows(7))
+    assert save_replay_buffer(rb, folder, frames=7) == {"kind": "snapshot", "rows": 7}
+    rb.extend(rows(2))
+    assert save_replay_buffer(rb, folder, frames=9) == {"kind": "segment", "rows": 2}
+    rb.extend(rows(5))  # wraps: overwrites the 4 oldest
+    assert save_replay_buffer(rb, folder, frames=14) == {"kind": "segment", "rows": 5}
+    assert save_replay_buffer(rb, folder, frames=14) == {"kind": "segment", "rows": 0}
+    back = buffer()
+    assert load_replay_buffer(back, folder, frames=14) == 10
+    same(back, rb)
+    assert back[:10]["x"].tolist() == [10, 11, 12, 13, 4, 5, 6, 7, 8, 9]
+
+    # a buffer loaded from the folder appends to it; one that did not write it starts over
+    back.extend(rows(3))
+    assert save_replay_buffer(back, folder, frames=17)["kind"] == "segment"
+    other = buffer()
+    other.extend(rows(12))
+    assert save_replay_buffer(other, folder, frames=12) == {"kind": "snapshot", "rows": 10}
+    other.extend(rows(11))  # more than a capacity since the last save: a snapshot again
+    assert save_replay_buffer(other, folder)["kind"] == "snapshot"
+    kinds = []
+    for _ in range(8):  # 3 rows a save: segments outgrow twice the capacity, then compaction
+        other.extend(rows(3))
+        kinds.append(save_replay_buffer(other, folder)["kind"])
+    assert kinds == ["segment"] * 6 + ["snapshot", "segment"]
+    assert len(list(folder.glob("seg*"))) == 1
+    again = buffer()
+    load_replay_buffer(again, folder)
+    same(again, other)
+
+    # a crash after a segment was written but before meta.json listed it: ignored, replaced
+    other.extend(rows(4))
+    save_replay_buffer(other, folder)
+    meta = json.loads((folder / "meta.json").read_text())
+    orphan = folder / f"seg{meta['next_segment']:06d}"
+    shutil.copytree(folder / meta["segments"][-1]["dir"], orphan)
+    crashed = buffer()
+    load_replay_buffer(crashed, folder)
+    same(crashed, other)
+    other.extend(rows(1))
+    assert save_replay_buffer(other, folder) == {"kind": "segment", "rows": 1}
+    final = buffer()
+    load_replay_buffer(final, folder)
+    same(final, other)
+    assert save_replay_buffer(other, folder, incremental=False)["kind"] == "snapshot"
+
+
+def test_replay_buffer_reads_the_first_format(tmp_path):
+    """A folder of the first format (one ``data`` snapshot, no segments) still loads."""
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_lapal.trainers import load_replay_buffer, save_replay_buffer
+
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(6))
+    rb.extend(TensorDict({"x": torch.arange(8.0)}, [8]))
+    folder = tmp_path / "replay"
+    folder.mkdir()
+    rb[:6].memmap(folder / "data")
+    meta = {"length": 6, "capacity": 6, "writer": rb.writer.state_dict(), "frames": 8}
+    (folder / "meta.json").write_text(json.dumps(meta))
+    back = TensorDictReplayBuffer(storage=LazyTensorStorage(6))
+    assert load_replay_buffer(back, folder, frames=8) == 6
+    assert back[:6]["x"].tolist() == [6, 7, 2, 3, 4, 5]
+    assert back.writer.state_dict()["_cursor"] == rb.writer.state_dict()["_cursor"]
+    assert save_replay_buffer(back, folder)["kind"] == "snapshot"  # then the new format

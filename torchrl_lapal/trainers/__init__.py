@@ -12,17 +12,19 @@ from torchrl_lapal.trainers.pipeline import (
     evaluate_policy,
     is_arm_reach,
     load_checkpoint,
-    load_replay_buffer,
     make_adversarial_updater,
     make_base_env,
     make_expert_policy,
     make_logger,
     make_sac_loss,
     random_policy,
-    restore_replay,
     save_checkpoint,
-    save_replay_buffer,
     train_cvae,
+)
+from torchrl_lapal.trainers.replay_io import (
+    load_replay_buffer,
+    restore_replay,
+    save_replay_buffer,
 )
 from torchrl_lapal.trainers.sac import SACUpdater
 

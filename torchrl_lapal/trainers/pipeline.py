@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import csv
-import json
 import re
-import shutil
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -438,101 +435,6 @@ def save_checkpoint(path: str | Path, state: dict) -> None:
 def load_checkpoint(path: str | Path) -> dict:
     """Reads a checkpoint written by :func:`save_checkpoint` with ``weights_only=True``."""
     return torch.load(path, map_location="cpu", weights_only=True)
-
-
-def save_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -> None:
-    """Writes the filled part of ``replay`` (a TensorDict replay buffer) and its write cursor.
-
-    ``frames`` (the env frames of the checkpoint it goes with) is stored with it, so
-    :func:`load_replay_buffer` can refuse a copy that belongs to another checkpoint.
-
-    Only the ``len(replay)`` stored transitions are written (memory-mapped tensors, not
-    the whole capacity), into a fresh folder that then replaces ``path``, so a crash
-    during the write leaves the previous copy intact. :func:`load_replay_buffer` reads
-    it back into an empty buffer of the same capacity.
-
-    Examples:
-        >>> import tempfile, torch
-        >>> from tensordict import TensorDict
-        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(8))
-        >>> _ = rb.extend(TensorDict({"x": torch.arange(5.0)}, [5]))
-        >>> folder = tempfile.mkdtemp()
-        >>> save_replay_buffer(rb, f"{folder}/replay")
-        >>> rb2 = TensorDictReplayBuffer(storage=LazyTensorStorage(8))
-        >>> load_replay_buffer(rb2, f"{folder}/replay")
-        5
-        >>> rb2[:5]["x"].tolist()
-        [0.0, 1.0, 2.0, 3.0, 4.0]
-    """
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    n = len(replay)
-    tmp.mkdir(parents=True)
-    if n:
-        replay[:n].memmap(tmp / "data")
-    meta = {
-        "length": n,
-        "capacity": replay.storage.max_size,
-        "writer": replay.writer.state_dict(),
-        "frames": frames,
-    }
-    (tmp / "meta.json").write_text(json.dumps(meta))
-    old = path.with_name(path.name + ".old")
-    if path.exists():
-        path.replace(old)
-    tmp.replace(path)
-    if old.exists():
-        shutil.rmtree(old)
-
-
-def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -> int:
-    """Refills an empty ``replay`` from :func:`save_replay_buffer`'s folder; returns its length.
-
-    Raises ``ValueError`` when the buffer is not empty, when its capacity differs from
-    the saved one (the write cursor would then point elsewhere), or when ``frames`` is
-    given and differs from the frame count saved with the copy (a buffer left by
-    another checkpoint, e.g. an older session's).
-    """
-    path = Path(path)
-    old = path.with_name(path.name + ".old")
-    if not path.exists() and old.exists():  # a crash between the two renames
-        old.replace(path)
-    meta = json.loads((path / "meta.json").read_text())
-    if len(replay):
-        raise ValueError(f"load_replay_buffer needs an empty buffer, this one holds {len(replay)}")
-    saved_frames = meta.get("frames")  # None: a copy written without it, accepted as is
-    if frames is not None and saved_frames is not None and saved_frames != frames:
-        raise ValueError(
-            f"{path} holds the replay buffer of the checkpoint at {saved_frames} env "
-            f"frames, not of the one at {frames}"
-        )
-    if meta["capacity"] != replay.storage.max_size:
-        raise ValueError(
-            f"{path} was saved from a buffer of capacity {meta['capacity']}, "
-            f"this one holds {replay.storage.max_size}: use the same buffer_size"
-        )
-    if meta["length"]:
-        replay.extend(TensorDict.load_memmap(path / "data").clone())
-    replay.writer.load_state_dict(meta["writer"])
-    return int(meta["length"])
-
-
-def restore_replay(replay, path: str | Path, frames: int, label: str = "") -> int:
-    """A resumed run's replay buffer: :func:`load_replay_buffer` if ``path`` holds the copy
-    written with the checkpoint at ``frames``; else 0 with a warning (nothing is loaded).
-    """
-    if not Path(path).exists():
-        return 0
-    try:
-        n = load_replay_buffer(replay, path, frames=frames)
-    except ValueError as err:
-        warnings.warn(f"[{label}] replay buffer not restored: {err}", stacklevel=2)
-        return 0
-    print(f"[{label}] replay buffer restored: {n} transitions", flush=True)
-    return n
 
 
 def make_logger(

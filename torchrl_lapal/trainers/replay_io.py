@@ -1,0 +1,215 @@
+"""Replay buffers in checkpoints: a snapshot, then only what was written since.
+
+A training that checkpoints every few thousand frames would otherwise rewrite the
+whole filled buffer each time (Humanoid-v5 at 1M transitions: ~2.8 GB per
+checkpoint). :func:`save_replay_buffer` writes one full snapshot, then appends a
+segment holding only the transitions written since the previous save, read off the
+writer's cursor and write count. :func:`load_replay_buffer` replays the snapshot and
+the segments, in order, into an empty buffer: the ring buffer's contents and cursor
+come back exactly.
+
+Every save is crash-safe: a segment is written under a temporary name and renamed,
+then ``meta.json`` (which lists the segments) is replaced atomically; a crash in
+between leaves an unlisted segment that the next save removes. Snapshots go to a
+fresh folder swapped in by two renames.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import uuid
+import warnings
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+
+_TOKEN = "_lapal_replay_token"  # ties a buffer object to the folder it was saved to or loaded from
+_SNAPSHOT = "data"  # the snapshot's folder inside ``path`` (the only one in the first format)
+
+
+def _writer_state(replay) -> dict:
+    state = replay.writer.state_dict()
+    return {"_cursor": int(state["_cursor"]), "_write_count": int(state.get("_write_count", 0))}
+
+
+def _read_meta(path: Path) -> dict | None:
+    try:
+        return json.loads((path / "meta.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj))
+    tmp.replace(path)
+
+
+def _new_rows(replay, meta: dict | None) -> torch.Tensor | None:
+    """Storage indices written since ``meta``'s save, oldest first; ``None``: write a snapshot."""
+    if meta is None or meta.get("token") is None or getattr(replay, _TOKEN, None) != meta["token"]:
+        return None  # another buffer object, or the first format: start over with a snapshot
+    capacity = replay.storage.max_size
+    if meta["capacity"] != capacity:
+        return None
+    now = _writer_state(replay)
+    written = now["_write_count"] - meta["writer"]["_write_count"]
+    if written < 0 or written > capacity or len(replay) < meta["length"]:
+        return None  # emptied, or a whole capacity overwritten since: a snapshot is no larger
+    if sum(s["rows"] for s in meta["segments"]) + written > 2 * capacity:
+        return None  # compaction: the segments would outgrow two snapshots
+    return (now["_cursor"] - written + torch.arange(written)) % capacity
+
+
+def save_replay_buffer(
+    replay, path: str | Path, *, frames: int | None = None, incremental: bool = True
+) -> dict:
+    """Saves the filled part of ``replay`` (a TensorDict replay buffer) and its write cursor.
+
+    The first save (and any save into a folder this buffer object did not write or
+    load) writes a snapshot of the ``len(replay)`` stored transitions as memory-mapped
+    tensors. Later saves with ``incremental=True`` append a segment with only the
+    transitions written since, found from the writer's cursor and write count; when
+    more than a whole capacity was written since, or when the segments would hold more
+    than twice the capacity, a fresh snapshot replaces them.
+
+    ``frames`` (the env frames of the checkpoint it goes with) is stored with it, so
+    :func:`load_replay_buffer` can refuse a copy that belongs to another checkpoint.
+    Returns ``{"kind": "snapshot" | "segment", "rows": <transitions written>}``.
+
+    Examples:
+        >>> import tempfile, torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(8))
+        >>> _ = rb.extend(TensorDict({"x": torch.arange(5.0)}, [5]))
+        >>> folder = tempfile.mkdtemp()
+        >>> save_replay_buffer(rb, f"{folder}/replay")
+        {'kind': 'snapshot', 'rows': 5}
+        >>> _ = rb.extend(TensorDict({"x": torch.arange(5.0, 7.0)}, [2]))
+        >>> save_replay_buffer(rb, f"{folder}/replay")
+        {'kind': 'segment', 'rows': 2}
+        >>> rb2 = TensorDictReplayBuffer(storage=LazyTensorStorage(8))
+        >>> load_replay_buffer(rb2, f"{folder}/replay")
+        7
+        >>> rb2[:7]["x"].tolist()
+        [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    """
+    path = Path(path)
+    _recover(path)
+    meta = _read_meta(path) if path.exists() else None
+    rows = _new_rows(replay, meta) if incremental else None
+    writer = _writer_state(replay)
+    if rows is None:
+        return _save_snapshot(replay, path, frames, writer)
+    assert meta is not None
+    index = meta["next_segment"]
+    name = f"seg{index:06d}"
+    seg, tmp = path / name, path / (name + ".tmp")
+    for stale in (seg, tmp):  # left by a crash before meta.json listed it
+        if stale.exists():
+            shutil.rmtree(stale)
+    if len(rows):
+        replay.storage[rows].memmap(tmp)
+        tmp.replace(seg)
+        meta["segments"].append({"dir": name, "rows": len(rows)})
+    meta.update(next_segment=index + 1, length=len(replay), writer=writer, frames=frames)
+    _write_json(path / "meta.json", meta)
+    return {"kind": "segment", "rows": len(rows)}
+
+
+def _save_snapshot(replay, path: Path, frames: int | None, writer: dict) -> dict:
+    tmp = path.with_name(path.name + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    n = len(replay)
+    if n:
+        replay[:n].memmap(tmp / _SNAPSHOT)
+    token = uuid.uuid4().hex
+    meta = {
+        "format": 2,
+        "token": token,
+        "length": n,
+        "capacity": replay.storage.max_size,
+        "writer": writer,  # the writer after the last save (snapshot or segment)
+        "snapshot_writer": writer,  # the writer when the snapshot was taken
+        "segments": [],
+        "next_segment": 0,
+        "frames": frames,
+    }
+    (tmp / "meta.json").write_text(json.dumps(meta))
+    old = path.with_name(path.name + ".old")
+    if path.exists():
+        path.replace(old)
+    tmp.replace(path)
+    if old.exists():
+        shutil.rmtree(old)
+    setattr(replay, _TOKEN, token)
+    return {"kind": "snapshot", "rows": n}
+
+
+def _recover(path: Path) -> None:
+    old = path.with_name(path.name + ".old")
+    if not path.exists() and old.exists():  # a crash between a snapshot's two renames
+        old.replace(path)
+
+
+def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -> int:
+    """Refills an empty ``replay`` from :func:`save_replay_buffer`'s folder; returns its length.
+
+    The snapshot is written first, then the writer is put back where it stood at the
+    snapshot, then each segment is extended in order, so the ring buffer ends with the
+    saved contents and cursor. Reads the first format (a snapshot without segments) too.
+
+    Raises ``ValueError`` when the buffer is not empty, when its capacity differs from
+    the saved one (the write cursor would then point elsewhere), or when ``frames`` is
+    given and differs from the frame count saved with the copy (a buffer left by
+    another checkpoint, e.g. an older session's).
+    """
+    path = Path(path)
+    _recover(path)
+    meta = _read_meta(path)
+    if meta is None:
+        raise ValueError(f"{path} holds no readable meta.json")
+    if len(replay):
+        raise ValueError(f"load_replay_buffer needs an empty buffer, this one holds {len(replay)}")
+    saved_frames = meta.get("frames")  # None: a copy written without it, accepted as is
+    if frames is not None and saved_frames is not None and saved_frames != frames:
+        raise ValueError(
+            f"{path} holds the replay buffer of the checkpoint at {saved_frames} env "
+            f"frames, not of the one at {frames}"
+        )
+    if meta["capacity"] != replay.storage.max_size:
+        raise ValueError(
+            f"{path} was saved from a buffer of capacity {meta['capacity']}, "
+            f"this one holds {replay.storage.max_size}: use the same buffer_size"
+        )
+    if (path / _SNAPSHOT).exists():
+        replay.extend(TensorDict.load_memmap(path / _SNAPSHOT).clone())
+    replay.writer.load_state_dict(meta.get("snapshot_writer", meta["writer"]))
+    for seg in meta.get("segments", []):
+        replay.extend(TensorDict.load_memmap(path / seg["dir"]).clone())
+    if len(replay) != meta["length"]:
+        raise ValueError(f"{path} is inconsistent: {len(replay)} rows read, {meta['length']} saved")
+    replay.writer.load_state_dict(meta["writer"])
+    if meta.get("token"):
+        setattr(replay, _TOKEN, meta["token"])  # the next save appends to this folder
+    return int(meta["length"])
+
+
+def restore_replay(replay, path: str | Path, frames: int, label: str = "") -> int:
+    """A resumed run's replay buffer: :func:`load_replay_buffer` if ``path`` holds the copy
+    written with the checkpoint at ``frames``; else 0 with a warning (nothing is loaded).
+    """
+    if not Path(path).exists():
+        return 0
+    try:
+        n = load_replay_buffer(replay, path, frames=frames)
+    except ValueError as err:
+        warnings.warn(f"[{label}] replay buffer not restored: {err}", stacklevel=2)
+        return 0
+    print(f"[{label}] replay buffer restored: {n} transitions", flush=True)
+    return n
