@@ -9,7 +9,11 @@ Usage::
     # figure (mean ± std over seeds, expert at 1) and table of normalized return at budgets
     python benchmarks/imitation.py report --out benchmarks/mujoco/halfcheetah --budgets 100000 300000
 
-``--algos`` picks among ``lapal`` (task-agnostic), ``lapal_task_aware`` and ``gail``.
+``--algos`` picks among ``lapal`` (task-agnostic), ``lapal_task_aware`` and ``gail``, and
+two oracle references trained on the env's own reward (``env_reward=true``, no
+discriminator): ``sac_env_reward`` (SAC on env actions: how far the budget takes an
+agent that knows the reward) and ``lapal_env_reward`` (SAC on the frozen CVAE's latent
+actions: what the latent action space allows). They are drawn dashed.
 ``run`` writes ``<out>/runs/<env>__<algo>__<seed>/`` (the example's run folders) and
 the tidy ``<out>/results.csv`` (one row per finished run: its ``summary.json``) and
 ``<out>/curves.csv`` (one row per evaluation: env, algo, seed, env_frames,
@@ -53,6 +57,8 @@ ALGO_OPTIONS = {
     "lapal": ["algo=lapal", "mode=task_agnostic"],
     "lapal_task_aware": ["algo=lapal", "mode=task_aware"],
     "gail": ["algo=gail"],
+    "sac_env_reward": ["algo=gail", "env_reward=true"],
+    "lapal_env_reward": ["algo=lapal", "mode=task_agnostic", "env_reward=true"],
 }
 
 
@@ -95,6 +101,9 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
     results, curves = [], []
     for summary in sorted((out / "runs").glob("*/summary.json")):
         row = {**json.loads(summary.read_text()), "run": summary.parent.name}
+        row["algo"] = summary.parent.name.split("__")[
+            1
+        ]  # the harness's name (<env>__<algo>__<seed>)
         results.append(row)
         with open(summary.parent / "eval.csv") as f:
             for r in csv.DictReader(f):
@@ -210,7 +219,8 @@ def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> N
         xs = sorted(by_frames)
         m = [statistics.mean(by_frames[x]) for x in xs]
         s = [statistics.pstdev(by_frames[x]) for x in xs]
-        ax.plot(xs, m, label=f"{algo} (n={len(by_frames[xs[0]])})")
+        style = "--" if algo.endswith("_env_reward") else "-"  # oracle references dashed
+        ax.plot(xs, m, style, label=f"{algo} (n={len(by_frames[xs[0]])})")
         ax.fill_between(xs, [a - b for a, b in zip(m, s)], [a + b for a, b in zip(m, s)], alpha=0.2)
     ax.axhline(1.0, color="k", ls="--", lw=0.8, label="expert")
     ax.set_title(", ".join(envs))

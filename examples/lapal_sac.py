@@ -167,6 +167,8 @@ def main(cfg: Config) -> dict:
     if task_aware and cfg.sac_loss != "fast":
         raise ValueError("mode=task_aware needs sac_loss=fast (TaskAwareSACLoss)")
     label = "lapal_task_aware" if task_aware else cfg.algo
+    if cfg.env_reward:  # the oracle diagnostic: SAC on the env's reward, in env or latent actions
+        label = "sac_env_reward" if cfg.algo == "gail" else f"{label}_env_reward"
     if cfg.sac_loss not in ("fast", "torchrl"):
         raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {cfg.sac_loss!r}")
     compile_flags = {"auto": "auto", "true": True, "false": False}

@@ -349,13 +349,18 @@ def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
     script = str(ROOT / "benchmarks" / "imitation.py")
     tiny = [t for t in TINY if not t.startswith(("env=", "total_frames=", "eval_every_frames="))]
     run = [sys.executable, script, "run", "--env", "ArmReach-4", "--seeds", "0", "--frames", "512"]
+    run += ["--algos", "lapal", "gail", "sac_env_reward"]  # and an oracle reference
     run += ["--eval-every", "256", "--threads", "1", "--out", str(tmp_path), *tiny]
     proc = subprocess.run(run, capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     import csv
 
     results = list(csv.DictReader((tmp_path / "results.csv").open()))
-    assert sorted(r["algo"] for r in results) == ["gail", "lapal"]
+    assert sorted(r["algo"] for r in results) == ["gail", "lapal", "sac_env_reward"]
+    oracle = json.loads(
+        (tmp_path / "runs" / "ArmReach-4__sac_env_reward__0" / "summary.json").read_text()
+    )
+    assert oracle["algo"] == "sac_env_reward"  # lapal_sac.py's own label agrees
     curves = list(csv.DictReader((tmp_path / "curves.csv").open()))
     assert {"env", "algo", "seed", "env_frames", "normalized_return"} <= set(curves[0])
     again = subprocess.run(run, capture_output=True, text=True, timeout=600, cwd=ROOT)
@@ -365,6 +370,7 @@ def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     table = (tmp_path / "table.md").read_text()
     assert "| lapal |" in table and "| gail |" in table and "(n=1)" in table
+    assert "| sac_env_reward |" in table
     assert (tmp_path / "curves.png").stat().st_size > 1000
 
 
