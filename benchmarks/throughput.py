@@ -31,10 +31,11 @@ and summarised in ``table.md``:
   then run 8 updates), after the buffer holds 1024 frames: ours (``torchrl_sac``,
   ``lapal``, ``gail``) and SB3's ``SAC.learn`` on 8 ``DummyVecEnv`` envs.
 
-* ``collection``: env frames/s of 8 HalfCheetah-v5 envs stepped by a SAC actor,
+* ``collection``: env frames/s of 8 envs (each of ``--envs``) stepped by a SAC actor,
   TorchRL ``SerialEnv`` / ``ParallelEnv``, gymnasium ``SyncVectorEnv`` /
-  ``AsyncVectorEnv`` behind ``GymWrapper``, and a ``MultiSyncCollector`` of two
-  ``SerialEnv(4)`` workers.
+  ``AsyncVectorEnv`` behind ``GymWrapper``, a ``MultiSyncCollector`` of two
+  ``SerialEnv(4)`` workers, and ``make_base_env`` (what the examples run: the
+  ``SyncVectorEnv`` with the sub-envs' info dicts dropped).
 """
 
 from __future__ import annotations
@@ -450,9 +451,16 @@ def loop_fps(
 
 
 def bench_collection(args) -> list[dict]:
+    rows = []
+    for env_id in args.envs:
+        rows += bench_collection_env(env_id, args)
+    return rows
+
+
+def bench_collection_env(env_id: str, args) -> list[dict]:
+    """Env frames/s of each way to step 8 ``env_id`` envs with a SAC actor."""
     import gymnasium as gym
 
-    env_id = "HalfCheetah-v5"
     obs_dim, act_dim = DIMS[env_id]
     spec = Bounded(-1.0, 1.0, shape=(act_dim,))
 
@@ -472,6 +480,10 @@ def bench_collection(args) -> list[dict]:
         "gymnasium SyncVectorEnv(8)": lambda: vector("sync"),
         "gymnasium AsyncVectorEnv(8)": lambda: vector("async"),
         "MultiSyncCollector(2 x SerialEnv(4))": None,
+        # what the examples run: SyncVectorEnv(8) without the sub-envs' info dicts
+        "make_base_env(8) (SyncVectorEnv, info dropped)": lambda: make_base_env(
+            env_id, num_envs=NUM_ENVS
+        ),
     }
     rows = []
     for name, make in makers.items():
@@ -496,7 +508,7 @@ def bench_collection(args) -> list[dict]:
                 break
         fps = collected / (time.perf_counter() - start)
         collector.shutdown()
-        print(f"[collection] {name}: {fps:.0f} env frames/s (start-up {startup:.1f} s)")
+        print(f"[collection {env_id}] {name}: {fps:.0f} env frames/s (start-up {startup:.1f} s)")
         rows.append(
             {
                 "env": env_id,
@@ -597,10 +609,11 @@ def markdown(update_rows, loop_rows, collection_rows, machine: str, args) -> str
             f"| {r['env']} | `{r['config']}` | {r['env_frames_per_s']:.0f} |" for r in loop_rows
         ]
     if collection_rows:
-        lines.append("\n## Collection, 8 HalfCheetah-v5 envs with a SAC actor\n")
-        lines += ["| method | env frames/s | start-up (s) |", "|---|---|---|"]
+        lines.append("\n## Collection, 8 envs with a SAC actor\n")
+        lines += ["| env | method | env frames/s | start-up (s) |", "|---|---|---|---|"]
         lines += [
-            f"| {r['method']} | {r['env_frames_per_s']:.0f} | {r['startup_s']:.1f} |"
+            f"| {r.get('env', 'HalfCheetah-v5')} | {r['method']} | {r['env_frames_per_s']:.0f} "
+            f"| {r['startup_s']:.1f} |"
             for r in collection_rows
         ]
     return "\n".join(lines) + "\n"

@@ -255,7 +255,8 @@ def test_throughput_benchmark_writes_its_tables(tmp_path):
     assert {"torchrl_sac", "lapal", "gail"} <= {r["config"] for r in loop}
     assert all(float(r["env_frames_per_s"]) > 0 for r in loop)
     collection = list(csv.DictReader((tmp_path / "collection.csv").open()))
-    assert len(collection) == 5 and all(float(r["env_frames_per_s"]) > 0 for r in collection)
+    assert len(collection) == 6 and all(float(r["env_frames_per_s"]) > 0 for r in collection)
+    assert any(r["method"].startswith("make_base_env") for r in collection)
     table = (tmp_path / "table.md").read_text()
     assert "updates/s" in table and "HalfCheetah-v5" in table
 

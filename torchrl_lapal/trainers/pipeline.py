@@ -7,6 +7,7 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+import gymnasium
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
@@ -54,6 +55,18 @@ def is_arm_reach(env_name: str) -> bool:
     return _ARM_REACH.match(env_name) is not None
 
 
+class _DropInfo(gymnasium.Wrapper):
+    """A gymnasium env whose ``step`` and ``reset`` return empty info dicts."""
+
+    def step(self, action):
+        observation, reward, terminated, truncated, _ = self.env.step(action)
+        return observation, reward, terminated, truncated, {}
+
+    def reset(self, **kwargs):
+        observation, _ = self.env.reset(**kwargs)
+        return observation, {}
+
+
 def make_base_env(
     env_name: str,
     *,
@@ -62,6 +75,7 @@ def make_base_env(
     device: str | torch.device = "cpu",
     num_joints: int | None = None,
     env_kwargs: dict | None = None,
+    keep_info: bool = False,
 ) -> EnvBase:
     """The env without LAPAL transforms: ``ArmReach[-N]`` (batched in torch) or a gymnasium id.
 
@@ -69,8 +83,12 @@ def make_base_env(
     one gymnasium ``SyncVectorEnv`` behind TorchRL's ``GymWrapper`` (same-step
     autoreset), the fastest way to run 8 MuJoCo envs on this 2-core machine among
     ``SerialEnv``, ``ParallelEnv``, ``AsyncVectorEnv`` and a two-worker
-    ``MultiSyncCollector`` (``benchmarks/throughput/table.md``). ``ArmReach`` takes its joint count from ``ArmReach-<N>`` or
-    ``num_joints`` (default 10).
+    ``MultiSyncCollector`` (``benchmarks/throughput/table.md``). Their sub-envs' info
+    dicts are dropped unless ``keep_info=True``: TorchRL's vector-env reader turns each
+    step's info into a TensorDict and writes every entry into the rollout (Humanoid-v5:
+    22 extra keys), which cost 14-25% of 8-env stepping here and nothing in this
+    package reads; the final observation of an autoreset episode is still read. ``ArmReach``
+    takes its joint count from ``ArmReach-<N>`` or ``num_joints`` (default 10).
 
     Examples:
         >>> make_base_env("ArmReach-3", num_envs=4).batch_size
@@ -87,11 +105,14 @@ def make_base_env(
             GymEnv(env_name, device=device, **env_kwargs), DoubleToFloat()
         )
     else:  # the fastest of the options measured by benchmarks/throughput.py (collection section)
-        import gymnasium as gym
 
-        vec = gym.vector.SyncVectorEnv(
-            [lambda: gym.make(env_name, **env_kwargs)] * num_envs,
-            autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,  # what GymWrapper accepts
+        def make_one():
+            one = gymnasium.make(env_name, **env_kwargs)
+            return one if keep_info else _DropInfo(one)
+
+        vec = gymnasium.vector.SyncVectorEnv(
+            [make_one] * num_envs,
+            autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP,  # what GymWrapper accepts
         )
         env = TransformedEnv(GymWrapper(vec, device=device), DoubleToFloat())
     env.set_seed(seed)

@@ -1,0 +1,30 @@
+"""``make_base_env``: gymnasium vector envs without their info dicts, final observations intact."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from torchrl_lapal.trainers import make_base_env
+
+
+def _rollout(env, steps: int):
+    actions = torch.linspace(-0.9, 0.9, steps * 12).reshape(steps, 2, 6)
+    i = iter(actions)
+    return env.rollout(steps, lambda td: td.set("action", next(i)), break_when_any_done=False)
+
+
+def test_vector_env_drops_info_but_keeps_the_final_observation():
+    pytest.importorskip("mujoco")
+    kwargs = {"max_episode_steps": 3}  # episodes end by truncation every 3 steps
+    lean = _rollout(make_base_env("HalfCheetah-v5", num_envs=2, seed=5, env_kwargs=kwargs), 5)
+    full = _rollout(
+        make_base_env("HalfCheetah-v5", num_envs=2, seed=5, env_kwargs=kwargs, keep_info=True), 5
+    )
+    assert "x_position" in full["next"].keys() and "x_position" not in lean["next"].keys()  # noqa: SIM118
+    assert lean["next", "truncated"][:, 2].all() and not lean["next", "truncated"][:, 1].any()
+    for key in ("observation", ("next", "observation"), ("next", "reward")):
+        torch.testing.assert_close(lean[key], full[key])  # same data with or without the info
+    # at the truncation, "next" holds the episode's last observation, not the reset one
+    assert not torch.allclose(lean["next", "observation"][:, 2], lean["observation"][:, 3])
+    torch.testing.assert_close(lean["next", "observation"][:, 1], lean["observation"][:, 2])
