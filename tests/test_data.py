@@ -247,6 +247,57 @@ def test_replay_buffer_saves_only_new_transitions_across_wraps(tmp_path):
     assert save_replay_buffer(other, folder, incremental=False)["kind"] == "snapshot"
 
 
+def test_replay_buffer_survives_refills_and_crash_leftovers(tmp_path):
+    """An emptied and refilled buffer gets a snapshot (not a segment on the old base);
+    leftovers of a crash (``.old`` beside or instead of the folder) are handled; a folder
+    that cannot be read back leaves the buffer empty and is reported."""
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_lapal.trainers import load_replay_buffer, restore_replay, save_replay_buffer
+
+    def buffer():
+        return TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+
+    def filled(values):
+        rb = buffer()
+        rb.extend(TensorDict({"x": torch.tensor(values, dtype=torch.float32)}, [len(values)]))
+        return rb
+
+    folder = tmp_path / "replay"
+    rb = filled(range(5))
+    save_replay_buffer(rb, folder)
+    rb.empty()  # same object, same token: its cursor and write count start over
+    rb.extend(TensorDict({"x": torch.arange(100.0, 108.0)}, [8]))
+    assert save_replay_buffer(rb, folder)["kind"] == "snapshot"
+    back = buffer()
+    load_replay_buffer(back, folder)
+    assert back[:8]["x"].tolist() == list(range(100, 108))
+
+    # a crash while the replaced copy was being removed: the next snapshot still lands
+    old = tmp_path / "replay.old"
+    shutil.copytree(folder, old)
+    assert save_replay_buffer(filled(range(3)), folder)["kind"] == "snapshot"
+    assert not old.exists()
+    # a crash between a snapshot's two renames: only ".old" is left, and it is restored
+    folder.rename(old)
+    back = buffer()
+    assert restore_replay(back, folder, frames=0) == 3 and back[:3]["x"].tolist() == [0, 1, 2]
+
+    # a listed segment that is missing: reported, and nothing half-loaded stays behind
+    rb = filled(range(4))
+    save_replay_buffer(rb, folder)
+    rb.extend(TensorDict({"x": torch.tensor([9.0])}, [1]))
+    assert save_replay_buffer(rb, folder)["kind"] == "segment"
+    shutil.rmtree(folder / "seg000000")
+    broken = buffer()
+    with pytest.raises(ValueError, match="could not be read back"):
+        load_replay_buffer(broken, folder)
+    assert len(broken) == 0
+    with pytest.warns(UserWarning, match="not restored"):
+        assert restore_replay(broken, folder, frames=0) == 0
+    assert len(broken) == 0
+
+
 def test_replay_buffer_reads_the_first_format(tmp_path):
     """A folder of the first format (one ``data`` snapshot, no segments) still loads."""
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer

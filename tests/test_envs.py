@@ -8,9 +8,12 @@ import torch
 from torchrl_lapal.trainers import make_base_env
 
 
+def _actions(steps: int) -> torch.Tensor:
+    return torch.linspace(-0.9, 0.9, steps * 12).reshape(steps, 2, 6)
+
+
 def _rollout(env, steps: int):
-    actions = torch.linspace(-0.9, 0.9, steps * 12).reshape(steps, 2, 6)
-    i = iter(actions)
+    i = iter(_actions(steps))
     return env.rollout(steps, lambda td: td.set("action", next(i)), break_when_any_done=False)
 
 
@@ -25,6 +28,17 @@ def test_vector_env_drops_info_but_keeps_the_final_observation():
     assert lean["next", "truncated"][:, 2].all() and not lean["next", "truncated"][:, 1].any()
     for key in ("observation", ("next", "observation"), ("next", "reward")):
         torch.testing.assert_close(lean[key], full[key])  # same data with or without the info
-    # at the truncation, "next" holds the episode's last observation, not the reset one
+    # at the truncation, "next" holds the episode's last observation, not the reset one:
+    # replay sub-env 0's first episode in a plain gymnasium env started from its state
+    import gymnasium as gym
+    import numpy as np
+
+    raw = gym.make("HalfCheetah-v5").unwrapped
+    raw.reset(seed=0)
+    first = lean["observation"][0, 0].double().numpy()  # qpos[1:] (8) then qvel (9)
+    raw.set_state(np.concatenate([[0.0], first[:8]]), first[8:])
+    for t in range(3):
+        final, *_ = raw.step(_actions(5)[t, 0].numpy())
+    np.testing.assert_allclose(lean["next", "observation"][0, 2].numpy(), final, atol=1e-4)
     assert not torch.allclose(lean["next", "observation"][:, 2], lean["observation"][:, 3])
     torch.testing.assert_close(lean["next", "observation"][:, 1], lean["observation"][:, 2])

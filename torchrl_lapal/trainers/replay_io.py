@@ -8,14 +8,20 @@ writer's cursor and write count. :func:`load_replay_buffer` replays the snapshot
 the segments, in order, into an empty buffer: the ring buffer's contents and cursor
 come back exactly.
 
-Every save is crash-safe: a segment is written under a temporary name and renamed,
-then ``meta.json`` (which lists the segments) is replaced atomically; a crash in
-between leaves an unlisted segment that the next save removes. Snapshots go to a
-fresh folder swapped in by two renames.
+Every save survives a crash of the process (not a power loss: nothing is fsynced): a
+segment is written under a temporary name and renamed, then ``meta.json`` (which
+lists the segments) is replaced atomically; a crash in between leaves an unlisted
+segment that the next save removes. Snapshots go to a fresh folder swapped in by two
+renames. A segment is appended only after checking that the newest transition of the
+previous save is still in the buffer, unchanged, where it was (so a buffer emptied
+and refilled since gets a snapshot instead). On disk the folder holds at most about
+three capacities' worth of transitions (a snapshot plus twice the capacity in
+segments); a load reads all of it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import uuid
@@ -47,6 +53,24 @@ def _write_json(path: Path, obj: dict) -> None:
     tmp.replace(path)
 
 
+def _row_digest(replay, index: int) -> str:
+    """SHA-1 of the stored transition at storage ``index`` (every entry, in key order)."""
+    row = replay.storage[torch.tensor([index])]
+    h = hashlib.sha1()
+    for key in sorted(row.keys(True, True), key=str):
+        h.update(str(key).encode())
+        h.update(row.get(key).detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def _newest(replay) -> dict | None:
+    """Storage index and digest of the most recently written transition (``None``: empty)."""
+    if not len(replay):
+        return None
+    index = (_writer_state(replay)["_cursor"] - 1) % replay.storage.max_size
+    return {"index": index, "digest": _row_digest(replay, index)}
+
+
 def _new_rows(replay, meta: dict | None) -> torch.Tensor | None:
     """Storage indices written since ``meta``'s save, oldest first; ``None``: write a snapshot."""
     if meta is None or meta.get("token") is None or getattr(replay, _TOKEN, None) != meta["token"]:
@@ -56,8 +80,14 @@ def _new_rows(replay, meta: dict | None) -> torch.Tensor | None:
         return None
     now = _writer_state(replay)
     written = now["_write_count"] - meta["writer"]["_write_count"]
-    if written < 0 or written > capacity or len(replay) < meta["length"]:
+    if written < 0 or written >= capacity or len(replay) < meta["length"]:
         return None  # emptied, or a whole capacity overwritten since: a snapshot is no larger
+    newest = meta.get("newest")
+    if newest is not None and (
+        (now["_cursor"] - written - 1) % capacity != newest["index"]
+        or _row_digest(replay, newest["index"]) != newest["digest"]
+    ):
+        return None  # the previous save's newest transition is gone: emptied and refilled
     if sum(s["rows"] for s in meta["segments"]) + written > 2 * capacity:
         return None  # compaction: the segments would outgrow two snapshots
     return (now["_cursor"] - written + torch.arange(written)) % capacity
@@ -115,7 +145,13 @@ def save_replay_buffer(
         replay.storage[rows].memmap(tmp)
         tmp.replace(seg)
         meta["segments"].append({"dir": name, "rows": len(rows)})
-    meta.update(next_segment=index + 1, length=len(replay), writer=writer, frames=frames)
+    meta.update(
+        next_segment=index + 1,
+        length=len(replay),
+        writer=writer,
+        frames=frames,
+        newest=_newest(replay),
+    )
     _write_json(path / "meta.json", meta)
     return {"kind": "segment", "rows": len(rows)}
 
@@ -127,7 +163,7 @@ def _save_snapshot(replay, path: Path, frames: int | None, writer: dict) -> dict
     tmp.mkdir(parents=True)
     n = len(replay)
     if n:
-        replay[:n].memmap(tmp / _SNAPSHOT)
+        replay.storage[:n].memmap(tmp / _SNAPSHOT)  # raw storage rows, as segments are
     token = uuid.uuid4().hex
     meta = {
         "format": 2,
@@ -139,14 +175,16 @@ def _save_snapshot(replay, path: Path, frames: int | None, writer: dict) -> dict
         "segments": [],
         "next_segment": 0,
         "frames": frames,
+        "newest": _newest(replay),
     }
     (tmp / "meta.json").write_text(json.dumps(meta))
     old = path.with_name(path.name + ".old")
+    if old.exists():  # left by a crash while it was being removed
+        shutil.rmtree(old)
     if path.exists():
         path.replace(old)
     tmp.replace(path)
-    if old.exists():
-        shutil.rmtree(old)
+    shutil.rmtree(old, ignore_errors=True)
     setattr(replay, _TOKEN, token)
     return {"kind": "snapshot", "rows": n}
 
@@ -155,6 +193,8 @@ def _recover(path: Path) -> None:
     old = path.with_name(path.name + ".old")
     if not path.exists() and old.exists():  # a crash between a snapshot's two renames
         old.replace(path)
+    elif old.exists():  # a crash while the replaced copy was being removed
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -> int:
@@ -165,9 +205,10 @@ def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -
     saved contents and cursor. Reads the first format (a snapshot without segments) too.
 
     Raises ``ValueError`` when the buffer is not empty, when its capacity differs from
-    the saved one (the write cursor would then point elsewhere), or when ``frames`` is
+    the saved one (the write cursor would then point elsewhere), when ``frames`` is
     given and differs from the frame count saved with the copy (a buffer left by
-    another checkpoint, e.g. an older session's).
+    another checkpoint, e.g. an older session's), or when the folder is incomplete or
+    unreadable; the buffer is then left empty.
     """
     path = Path(path)
     _recover(path)
@@ -187,13 +228,17 @@ def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -
             f"{path} was saved from a buffer of capacity {meta['capacity']}, "
             f"this one holds {replay.storage.max_size}: use the same buffer_size"
         )
-    if (path / _SNAPSHOT).exists():
-        replay.extend(TensorDict.load_memmap(path / _SNAPSHOT).clone())
-    replay.writer.load_state_dict(meta.get("snapshot_writer", meta["writer"]))
-    for seg in meta.get("segments", []):
-        replay.extend(TensorDict.load_memmap(path / seg["dir"]).clone())
-    if len(replay) != meta["length"]:
-        raise ValueError(f"{path} is inconsistent: {len(replay)} rows read, {meta['length']} saved")
+    try:
+        if (path / _SNAPSHOT).exists():
+            replay.extend(TensorDict.load_memmap(path / _SNAPSHOT).clone())
+        replay.writer.load_state_dict(meta.get("snapshot_writer", meta["writer"]))
+        for seg in meta.get("segments", []):
+            replay.extend(TensorDict.load_memmap(path / seg["dir"]).clone())
+        if len(replay) != meta["length"]:
+            raise ValueError(f"{len(replay)} rows read, {meta['length']} saved")
+    except (OSError, ValueError, KeyError, RuntimeError) as err:
+        replay.empty()  # nothing half-loaded is left behind
+        raise ValueError(f"{path} could not be read back: {err}") from err
     replay.writer.load_state_dict(meta["writer"])
     if meta.get("token"):
         setattr(replay, _TOKEN, meta["token"])  # the next save appends to this folder
@@ -204,7 +249,8 @@ def restore_replay(replay, path: str | Path, frames: int, label: str = "") -> in
     """A resumed run's replay buffer: :func:`load_replay_buffer` if ``path`` holds the copy
     written with the checkpoint at ``frames``; else 0 with a warning (nothing is loaded).
     """
-    if not Path(path).exists():
+    path = Path(path)
+    if not path.exists() and not path.with_name(path.name + ".old").exists():
         return 0
     try:
         n = load_replay_buffer(replay, path, frames=frames)
