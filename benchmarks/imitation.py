@@ -101,9 +101,9 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
     results, curves = [], []
     for summary in sorted((out / "runs").glob("*/summary.json")):
         row = {**json.loads(summary.read_text()), "run": summary.parent.name}
-        row["algo"] = summary.parent.name.split("__")[
-            1
-        ]  # the harness's name (<env>__<algo>__<seed>)
+        parts = summary.parent.name.split("__")  # the harness names runs <env>__<algo>__<seed>
+        if len(parts) == 3:
+            row["algo"] = parts[1]
         results.append(row)
         with open(summary.parent / "eval.csv") as f:
             for r in csv.DictReader(f):

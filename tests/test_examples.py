@@ -364,8 +364,14 @@ def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
     assert oracle["algo"] == "sac_env_reward"  # lapal_sac.py's own label agrees
     curves = list(csv.DictReader((tmp_path / "curves.csv").open()))
     assert {"env", "algo", "seed", "env_frames", "normalized_return"} <= set(curves[0])
+    import shutil
+
+    # a run folder named otherwise keeps the algo its summary.json gives
+    shutil.copytree(tmp_path / "runs" / "ArmReach-4__gail__0", tmp_path / "runs" / "my_copy")
     again = subprocess.run(run, capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert again.returncode == 0 and "started" not in again.stdout  # finished runs are skipped
+    copied = [r for r in csv.DictReader((tmp_path / "results.csv").open()) if r["run"] == "my_copy"]
+    assert [r["algo"] for r in copied] == ["gail"]
     report = [sys.executable, script, "report", "--out", str(tmp_path), "--budgets", "256", "512"]
     proc = subprocess.run(report, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
