@@ -612,8 +612,7 @@ def markdown(update_rows, loop_rows, collection_rows, machine: str, args) -> str
         lines.append("\n## Collection, 8 envs with a SAC actor\n")
         lines += ["| env | method | env frames/s | start-up (s) |", "|---|---|---|---|"]
         lines += [
-            f"| {r.get('env', 'HalfCheetah-v5')} | {r['method']} | {r['env_frames_per_s']:.0f} "
-            f"| {r['startup_s']:.1f} |"
+            f"| {r['env']} | {r['method']} | {r['env_frames_per_s']:.0f} | {r['startup_s']:.1f} |"
             for r in collection_rows
         ]
     return "\n".join(lines) + "\n"

@@ -35,6 +35,11 @@ _TOKEN = "_lapal_replay_token"  # ties a buffer object to the folder it was save
 _SNAPSHOT = "data"  # the snapshot's folder inside ``path`` (the only one in the first format)
 
 
+def _old(path: Path) -> Path:
+    """Where a snapshot swap parks the copy it replaces."""
+    return path.with_name(path.name + ".old")
+
+
 def _writer_state(replay) -> dict:
     state = replay.writer.state_dict()
     return {"_cursor": int(state["_cursor"]), "_write_count": int(state.get("_write_count", 0))}
@@ -178,7 +183,7 @@ def _save_snapshot(replay, path: Path, frames: int | None, writer: dict) -> dict
         "newest": _newest(replay),
     }
     (tmp / "meta.json").write_text(json.dumps(meta))
-    old = path.with_name(path.name + ".old")
+    old = _old(path)
     if old.exists():  # left by a crash while it was being removed
         shutil.rmtree(old)
     if path.exists():
@@ -190,7 +195,7 @@ def _save_snapshot(replay, path: Path, frames: int | None, writer: dict) -> dict
 
 
 def _recover(path: Path) -> None:
-    old = path.with_name(path.name + ".old")
+    old = _old(path)
     if not path.exists() and old.exists():  # a crash between a snapshot's two renames
         old.replace(path)
     elif old.exists():  # a crash while the replaced copy was being removed
@@ -250,7 +255,7 @@ def restore_replay(replay, path: str | Path, frames: int, label: str = "") -> in
     written with the checkpoint at ``frames``; else 0 with a warning (nothing is loaded).
     """
     path = Path(path)
-    if not path.exists() and not path.with_name(path.name + ".old").exists():
+    if not path.exists() and not _old(path).exists():
         return 0
     try:
         n = load_replay_buffer(replay, path, frames=frames)
