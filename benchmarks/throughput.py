@@ -22,6 +22,9 @@ and summarised in ``table.md``:
     step, and discriminator updates at the paper's schedule (one per 256 env frames,
     with 8 envs and one SAC update per vector step: one per 32 SAC updates);
   - ``lapal_eager``: the same, eager (what runs where ``torch.compile`` is unavailable);
+  - ``lapal_pywrapper``: the same, compiled with Inductor's Python wrapper instead of
+    the C++ one (``SACUpdater(cpp_wrapper=False)``, the compiled path before the C++
+    wrapper became the CPU default);
   - ``gail``: the same GAIL step (critic and discriminator on the env action);
   - ``sb3``: Stable-Baselines3 ``SAC.train`` on its own replay buffer (if installed:
     ``pip install -e ".[bench]"``).
@@ -84,6 +87,7 @@ UPDATE_CONFIGS = (
     "fast_sac",
     "lapal",
     "lapal_eager",
+    "lapal_pywrapper",
     "gail",
     "sb3",
 )
@@ -141,6 +145,7 @@ def imitation_step(
     cells: tuple[int, ...],
     buffer_data: TensorDict | None,
     demos_n: int = 4096,
+    cpp_wrapper: bool | None = None,
 ) -> tuple[ImitationStep, TensorDictReplayBuffer, Callable]:
     """The LAPAL/GAIL step exactly as ``examples/lapal_sac.py`` wires it (paper schedule)."""
     lapal = algo == "lapal"
@@ -169,6 +174,7 @@ def imitation_step(
         reward_fn=updater.reward_model.reward,
         reward_keys=("observation", updater.reward_action_key),
         compile_mode=RUN["compile_mode"],
+        cpp_wrapper=cpp_wrapper,
     )
     replay = TensorDictReplayBuffer(
         storage=LazyTensorStorage(1_000_000, device=device), batch_size=256
@@ -259,7 +265,7 @@ def update_fn(
                 step(sample())
 
         return run_sac
-    algo = name.removesuffix("_eager")
+    algo = name.removesuffix("_eager").removesuffix("_pywrapper")
     data = random_transitions(
         stored,
         obs_dim,
@@ -273,6 +279,7 @@ def update_fn(
         compile=compile and not name.endswith("_eager"),
         cells=cells,
         buffer_data=data,
+        cpp_wrapper=False if name.endswith("_pywrapper") else None,
     )
     frames = [0]
 

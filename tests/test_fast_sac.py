@@ -112,8 +112,20 @@ def test_updater_paths_agree_and_relabel_inside_the_step():
         (SACUpdater(ref, lr=1e-3, tau=0.05), relabelled),
         (SACUpdater(fast, lr=1e-3, tau=0.05, reward_fn=reward_fn), batch),
         (SACUpdater(compiled, lr=1e-3, tau=0.05, reward_fn=reward_fn, compile=True), batch),
+        (
+            SACUpdater(
+                copy.deepcopy(fast),
+                lr=1e-3,
+                tau=0.05,
+                reward_fn=reward_fn,
+                compile=True,
+                cpp_wrapper=False,
+            ),
+            batch,
+        ),
     ]
-    assert steps[2][0].compiled
+    assert steps[2][0].compiled and steps[2][0].cpp_wrapper  # the CPU default
+    assert steps[3][0].compiled and not steps[3][0].cpp_wrapper  # Inductor's Python wrapper
     for step, data in steps:
         torch.manual_seed(3)
         for _ in range(5):
@@ -184,6 +196,31 @@ def test_compile_auto_falls_back_to_eager(monkeypatch):
     strict = SACUpdater(copy.deepcopy(fast), compile=True)
     with pytest.raises(RuntimeError, match="no C"):
         strict(_batch())
+
+
+def test_cpp_wrapper_failure_falls_back_to_the_python_wrapper(monkeypatch):
+    _, fast = _pair()
+    real_compile = torch.compile
+    calls = []
+
+    def compile_without_cpp_wrapper(fn, **kwargs):
+        calls.append(kwargs)
+        if kwargs.get("options", {}).get("cpp_wrapper"):
+
+            def fail(*args, **kw):
+                raise RuntimeError("C++ wrapper build failed")
+
+            return fail
+        return real_compile(fn, **kwargs)
+
+    monkeypatch.setattr(torch, "compile", compile_without_cpp_wrapper)
+    step = SACUpdater(fast, compile=True)
+    assert step.cpp_wrapper
+    with pytest.warns(UserWarning, match="Python wrapper"):
+        out = step(_batch())
+    assert step.compiled and not step.cpp_wrapper and torch.isfinite(out["loss_qvalue"])
+    assert [bool(c.get("options")) for c in calls] == [True, False]
+    assert not SACUpdater(copy.deepcopy(fast), compile=True, compile_mode="default").cpp_wrapper
 
 
 def test_rejects_what_it_does_not_implement():

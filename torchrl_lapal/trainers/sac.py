@@ -51,6 +51,14 @@ class SACUpdater:
             warning, if compilation fails. Defaults to ``False``.
         compile_mode (str, optional): ``torch.compile`` mode (for example
             ``"reduce-overhead"`` for CUDA graphs on a GPU). Defaults to ``None``.
+        cpp_wrapper (bool, optional): compile the step with Inductor's C++ wrapper
+            (``options={"cpp_wrapper": True}``) instead of its Python one, which
+            calls the step's ~40 kernels with less per-call overhead; ignored
+            when ``compile_mode`` is given (``torch.compile`` takes a mode or
+            options, not both). If compiling with it fails, the step is compiled
+            once more without it. Defaults to ``None``: used when the loss's
+            parameters are on the CPU (measured there: +4-5% updates/s at
+            HalfCheetah and Humanoid sizes, ``benchmarks/throughput.py``).
         reward_fn (callable, optional): ``(observation, action) -> reward`` that
             replaces the batch's ``("next", reward)`` before the losses (for example
             :meth:`~torchrl_lapal.DiscriminatorReward.reward`); evaluated without
@@ -83,6 +91,7 @@ class SACUpdater:
         tau: float = 0.005,
         compile: bool | str = False,
         compile_mode: str | None = None,
+        cpp_wrapper: bool | None = None,
         reward_fn: RewardFn | None = None,
         reward_keys: tuple[NestedKey, NestedKey] = ("observation", "action"),
     ) -> None:
@@ -108,6 +117,10 @@ class SACUpdater:
         self.compiled = bool(compile) and fast
         self._strict_compile = compile is True
         self._compile_mode = compile_mode
+        if cpp_wrapper is None:
+            first = next(iter(loss.parameters()), None)
+            cpp_wrapper = first is None or first.device.type == "cpu"
+        self.cpp_wrapper = bool(cpp_wrapper) and compile_mode is None
         self._compiled_step: Any = None
         self._state_lists: tuple | None = None
         if self.compiled:
@@ -251,9 +264,21 @@ class SACUpdater:
             noise,
         )
         if self._compiled_step is None:
-            self._compiled_step = torch.compile(self._functional_step, mode=self._compile_mode)
+            self._compiled_step = self._compile()
         try:
-            metrics = self._compiled_step(*args)
+            try:
+                metrics = self._compiled_step(*args)
+            except Exception as err:
+                if not self.cpp_wrapper or self.num_updates > 0:
+                    raise
+                warnings.warn(
+                    f"torch.compile with the C++ wrapper failed ({type(err).__name__}: {err}); "
+                    "compiling with the Python wrapper",
+                    stacklevel=3,
+                )
+                self.cpp_wrapper = False
+                self._compiled_step = self._compile()
+                metrics = self._compiled_step(*args)
         except Exception as err:  # any compiler failure falls back to eager
             if self._strict_compile or self.num_updates > 0:
                 raise
@@ -265,6 +290,11 @@ class SACUpdater:
             return self._eager_step(batch)
         names = loss.output_names
         return TensorDict(dict(zip(names, metrics.unbind(0), strict=True)), batch_size=[])
+
+    def _compile(self) -> Callable:
+        if self.cpp_wrapper:
+            return torch.compile(self._functional_step, options={"cpp_wrapper": True})
+        return torch.compile(self._functional_step, mode=self._compile_mode)
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
         out = self._compiled(batch) if self.compiled else self._eager_step(batch)
