@@ -170,6 +170,34 @@ def at_budget(curves: list[dict], budget: int) -> dict[str, list[float]]:
     return out
 
 
+def largest_drop(curves: list[dict], budget: int) -> dict[str, list[float]]:
+    """Per algo: each seed's largest fall of normalized return below its own running best.
+
+    Over the evaluations after frame 0 and up to ``budget``, for the seeds whose curve
+    reaches ``budget``; 0 for a curve that never falls (a monotonic one).
+    """
+    runs: dict[tuple[str, str], list[tuple[int, float]]] = {}
+    for c in curves:
+        frames = int(c["env_frames"])
+        runs.setdefault((c["algo"], c["seed"]), []).append((frames, float(c["normalized_return"])))
+    out: dict[str, list[float]] = {}
+    for (algo, _seed), points in sorted(runs.items()):
+        if max(f for f, _ in points) < budget:
+            continue
+        best, drop = None, 0.0
+        for _, value in sorted(p for p in points if 0 < p[0] <= budget):
+            best = value if best is None else max(best, value)
+            drop = max(drop, best - value)
+        out.setdefault(algo, []).append(drop)
+    return out
+
+
+def _mean_std(v: list[float]) -> str:
+    if len(v) > 1:
+        return f"{statistics.mean(v):.3f} ± {statistics.pstdev(v):.3f} (n={len(v)})"
+    return f"{v[0]:.3f} (n=1)" if v else "-"  # one seed has no spread to report
+
+
 def cmd_report(args) -> None:
     curves = read_csv(args.out / "curves.csv")
     results = read_csv(args.out / "results.csv")
@@ -180,18 +208,20 @@ def cmd_report(args) -> None:
         f"Normalized return (expert = 1, random = 0), mean ± std over seeds (n = seeds), "
         f"{', '.join(envs)}.",
         "",
-        "| algo | " + " | ".join(f"{b:,} frames" for b in budgets) + " |",
-        "|---|" + "---|" * len(budgets),
+        "| algo | "
+        + " | ".join(f"{b:,} frames" for b in budgets)
+        + f" | largest drop below the running best, to {budgets[-1]:,} |",
+        "|---|" + "---|" * (len(budgets) + 1),
     ]
     for algo in algos:
-        cells = []
-        for b in budgets:
-            v = at_budget(curves, b).get(algo, [])
-            if len(v) > 1:
-                cells.append(f"{statistics.mean(v):.3f} ± {statistics.pstdev(v):.3f} (n={len(v)})")
-            else:  # one seed has no spread to report
-                cells.append(f"{v[0]:.3f} (n=1)" if v else "-")
+        cells = [_mean_std(at_budget(curves, b).get(algo, [])) for b in budgets]
+        cells.append(_mean_std(largest_drop(curves, budgets[-1]).get(algo, [])))
         lines.append(f"| {algo} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Largest drop: the biggest fall of a seed's normalized return below the best it had "
+        "reached at an earlier evaluation (after frame 0); 0 for a monotonic curve.",
+    ]
     walls = [float(r["wall_s"]) for r in results]
     if walls:
         lines += [

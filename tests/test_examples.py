@@ -377,8 +377,28 @@ def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     table = (tmp_path / "table.md").read_text()
     assert "| lapal |" in table and "| gail |" in table and "(n=1)" in table
-    assert "| sac_env_reward |" in table
+    assert "| sac_env_reward |" in table and "largest drop below the running best" in table
     assert (tmp_path / "curves.png").stat().st_size > 1000
+
+
+def test_largest_drop_measures_falls_below_the_running_best():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import largest_drop
+
+    def curve(algo, seed, values):
+        return [
+            {"algo": algo, "seed": seed, "env_frames": str(f), "normalized_return": str(v)}
+            for f, v in zip((0, 100, 200, 300), values, strict=True)
+        ]
+
+    curves = curve("lapal", "0", [0.9, 0.2, 0.5, 0.6])  # frame 0 is not a best to fall from
+    curves += curve("lapal", "1", [0.0, 0.5, 0.1, 0.7])  # falls 0.4 below 0.5
+    curves += curve("gail", "0", [0.0, 0.6, 0.3, 0.2])  # falls 0.4 by 300, 0.3 by 200
+    drops = largest_drop(curves, 300)
+    assert drops["lapal"] == pytest.approx([0.0, 0.4])
+    assert drops["gail"] == pytest.approx([0.4])
+    assert largest_drop(curves, 200)["gail"] == pytest.approx([0.3])
+    assert largest_drop(curves, 400) == {}  # no curve reaches 400 frames
 
 
 def test_regimes_report_tabulates_return_by_wall_clock(tmp_path):
