@@ -254,6 +254,28 @@ def test_uniform_storage_sampler():
     values = sampler.sample()["x"]
     assert set(values.long().tolist()) == set(range(10))  # uniform over what is stored
     assert abs(values.mean().item() - 4.5) < 0.2
+    # nested keys, several dtypes: the same rows as storage.get with the same random index
+    nested = TensorDictReplayBuffer(storage=LazyTensorStorage(64))
+    nested.extend(
+        TensorDict(
+            {
+                "observation": torch.randn(20, 3),
+                ("next", "observation"): torch.randn(20, 3),
+                ("next", "done"): torch.rand(20, 1) > 0.5,
+                "step": torch.arange(20),
+            },
+            batch_size=[20],
+        )
+    )
+    torch.manual_seed(0)
+    got = UniformStorageSampler(nested, 16).sample()
+    torch.manual_seed(0)
+    want = nested.storage.get(torch.randint(len(nested), (16,)))
+    assert got.batch_size == want.batch_size == torch.Size([16])
+    assert set(got.keys(True, True)) == set(want.keys(True, True))
+    for key in want.keys(True, True):
+        assert got[key].dtype == want[key].dtype and torch.equal(got[key], want[key]), key
+    assert got["next"].batch_size == torch.Size([16])
     with pytest.raises(TypeError, match="TensorStorage"):
         UniformStorageSampler(object(), 4)
     with pytest.raises(ValueError, match="batch_size"):
