@@ -184,9 +184,12 @@ def largest_drop(curves: list[dict], budget: int) -> dict[str, list[float]]:
     for (algo, _seed), points in sorted(runs.items()):
         if max(f for f, _ in points) < budget:
             continue
-        best, drop = None, 0.0
-        for _, value in sorted(p for p in points if 0 < p[0] <= budget):
-            best = value if best is None else max(best, value)
+        inside = sorted(p for p in points if 0 < p[0] <= budget)
+        if not inside:  # no evaluation to judge between frame 0 and the budget
+            continue
+        best, drop = inside[0][1], 0.0
+        for _, value in inside:
+            best = max(best, value)
             drop = max(drop, best - value)
         out.setdefault(algo, []).append(drop)
     return out
@@ -203,7 +206,7 @@ def cmd_report(args) -> None:
     results = read_csv(args.out / "results.csv")
     envs = sorted({c["env"] for c in curves})
     algos = sorted({c["algo"] for c in curves}, reverse=True)  # lapal before gail
-    budgets = args.budgets or [max(int(c["env_frames"]) for c in curves)]
+    budgets = sorted(args.budgets or [max(int(c["env_frames"]) for c in curves)])
     lines = [
         f"Normalized return (expert = 1, random = 0), mean ± std over seeds (n = seeds), "
         f"{', '.join(envs)}.",

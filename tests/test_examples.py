@@ -399,6 +399,11 @@ def test_largest_drop_measures_falls_below_the_running_best():
     assert drops["gail"] == pytest.approx([0.4])
     assert largest_drop(curves, 200)["gail"] == pytest.approx([0.3])
     assert largest_drop(curves, 400) == {}  # no curve reaches 400 frames
+    sparse = [
+        {"algo": "gail", "seed": "1", "env_frames": str(f), "normalized_return": "0.5"}
+        for f in (0, 500)
+    ]
+    assert largest_drop(sparse, 400) == {}  # nothing evaluated in (0, 400]: not "monotonic"
 
 
 def test_regimes_report_tabulates_return_by_wall_clock(tmp_path):

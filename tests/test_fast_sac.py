@@ -7,7 +7,7 @@ import warnings
 
 import pytest
 import torch
-from tensordict import TensorDict
+from tensordict import NonTensorData, TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
@@ -124,13 +124,14 @@ def test_updater_paths_agree_and_relabel_inside_the_step():
             batch,
         ),
     ]
-    assert steps[2][0].compiled and steps[2][0].cpp_wrapper  # the CPU default
-    assert steps[3][0].compiled and not steps[3][0].cpp_wrapper  # Inductor's Python wrapper
     for step, data in steps:
         torch.manual_seed(3)
         for _ in range(5):
             out = step(data.clone())
         assert step.num_updates == 5
+    # checked after the steps: a C++-wrapper compile that failed would have switched it off
+    assert steps[2][0].compiled and steps[2][0].cpp_wrapper  # the CPU default
+    assert steps[3][0].compiled and not steps[3][0].cpp_wrapper  # Inductor's Python wrapper
     states = [step.loss.state_dict() for step, _ in steps]
     for state in states[1:]:
         for key, value in states[0].items():
@@ -276,6 +277,23 @@ def test_uniform_storage_sampler():
     for key in want.keys(True, True):
         assert got[key].dtype == want[key].dtype and torch.equal(got[key], want[key]), key
     assert got["next"].batch_size == torch.Size([16])
+    # what a flat gather would not rebuild is read with storage.get: the same keys and rows
+    odd = TensorDictReplayBuffer(storage=LazyTensorStorage(64))
+    odd.extend(
+        TensorDict(
+            {"x": torch.arange(20.0), "tag": NonTensorData("demo", batch_size=[20])},
+            batch_size=[20],
+        )
+    )
+    torch.manual_seed(1)
+    got = UniformStorageSampler(odd, 8).sample()
+    torch.manual_seed(1)
+    want = odd.storage.get(torch.randint(len(odd), (8,)))
+    assert "tag" in got and set(got.keys()) == set(want.keys())
+    assert torch.equal(got["x"], want["x"]) and got.batch_size == torch.Size([8])
+    wide = TensorDictReplayBuffer(storage=LazyTensorStorage(64))
+    wide.extend(TensorDict({"sub": TensorDict(y=torch.randn(20, 3), batch_size=[20, 3])}, [20]))
+    assert UniformStorageSampler(wide, 8).sample()["sub"].batch_size == torch.Size([8, 3])
     with pytest.raises(TypeError, match="TensorStorage"):
         UniformStorageSampler(object(), 4)
     with pytest.raises(ValueError, match="batch_size"):

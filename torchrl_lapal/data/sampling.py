@@ -19,8 +19,10 @@ class UniformStorageSampler:
     transforms, no ``index`` entry written into the batch. (On this project's CPU
     machine that gather took 73 us instead of ``storage.get(index)``'s 172 us at
     HalfCheetah sizes, and 158 instead of 453 us at Humanoid sizes, batch 256.)
-    Storages that do not hold a one-dimensional TensorDict of tensors are read
-    with ``storage.get(index)``. Use it where a loop samples thousands
+    Storages that do not hold a one-dimensional tree of plain TensorDicts and
+    tensors (a ``LazyMemmapStorage``'s memory-mapped tensors, non-tensor data,
+    lazy stacks, tensorclasses) are read with ``storage.get(index)``: the same
+    rows, without the speed-up. Use it where a loop samples thousands
     of times per second; use the buffer's ``sample()`` where its transforms or
     prioritised sampling matter. Store only the keys the loop reads (``extend``
     with ``data.select(...)``) to keep the gather short.
@@ -60,12 +62,38 @@ class UniformStorageSampler:
             raise RuntimeError("cannot sample from an empty storage")
         index = torch.randint(size, (self.batch_size,), device=self.storage.device)
         data = getattr(self.storage, "_storage", None)
-        if isinstance(data, TensorDictBase) and data.batch_dims == 1:
-            leaves = dict(data.items(True, True))
-            if all(type(t) is torch.Tensor for t in leaves.values()):
-                return TensorDict(
-                    {k: t.index_select(0, index) for k, t in leaves.items()},
-                    batch_size=[self.batch_size],
-                    device=data.device,
-                )
-        return self.storage.get(index)
+        leaves = _plain_leaves(data) if type(data) is TensorDict and data.batch_dims == 1 else None
+        if not leaves:
+            return self.storage.get(index)
+        return TensorDict(
+            {
+                k: t.index_select(0, index if t.device == index.device else index.to(t.device))
+                for k, t in leaves.items()
+            },
+            batch_size=[self.batch_size],
+            device=data.device,
+        )
+
+
+def _plain_leaves(data: TensorDict, prefix: tuple[str, ...] = ()) -> dict | None:
+    """``{nested key: tensor}`` of a tree of plain TensorDicts and tensors, else ``None``.
+
+    ``None`` (read with ``storage.get``) for anything a flat gather would not rebuild
+    as it was: non-tensor data, lazy stacks, tensorclasses, tensor subclasses (memory-
+    mapped tensors), nested TensorDicts with more batch dimensions or none of their
+    own entries, dimension names.
+    """
+    if any(n is not None for n in data.names):
+        return None
+    out: dict = {}
+    for key, value in data.items():
+        if type(value) is torch.Tensor:
+            out[(*prefix, key) if prefix else key] = value
+        elif type(value) is TensorDict and value.batch_size == data.batch_size:
+            sub = _plain_leaves(value, (*prefix, key))
+            if not sub:
+                return None
+            out.update(sub)
+        else:
+            return None
+    return out

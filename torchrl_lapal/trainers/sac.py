@@ -57,8 +57,9 @@ class SACUpdater:
             when ``compile_mode`` is given (``torch.compile`` takes a mode or
             options, not both). If compiling with it fails, the step is compiled
             once more without it. Defaults to ``None``: used when the loss's
-            parameters are on the CPU (measured there: +4-5% updates/s at
-            HalfCheetah and Humanoid sizes, ``benchmarks/throughput.py``).
+            parameters are on the CPU (measured there with
+            ``benchmarks/throughput.py``: +5.4% updates/s for the LAPAL step at
+            HalfCheetah sizes, +2.7% at Humanoid sizes).
         reward_fn (callable, optional): ``(observation, action) -> reward`` that
             replaces the batch's ``("next", reward)`` before the losses (for example
             :meth:`~torchrl_lapal.DiscriminatorReward.reward`); evaluated without
@@ -271,14 +272,16 @@ class SACUpdater:
             except Exception as err:
                 if not self.cpp_wrapper or self.num_updates > 0:
                     raise
-                warnings.warn(
-                    f"torch.compile with the C++ wrapper failed ({type(err).__name__}: {err}); "
-                    "compiling with the Python wrapper",
-                    stacklevel=3,
-                )
+                # Compile once more with the Python wrapper; an error that is not the C++
+                # wrapper's (a bad batch, a failing reward_fn) fails there too and is raised.
                 self.cpp_wrapper = False
                 self._compiled_step = self._compile()
                 metrics = self._compiled_step(*args)
+                warnings.warn(
+                    f"torch.compile with the C++ wrapper failed ({type(err).__name__}: {err}); "
+                    "the step runs compiled with the Python wrapper",
+                    stacklevel=3,
+                )
         except Exception as err:  # any compiler failure falls back to eager
             if self._strict_compile or self.num_updates > 0:
                 raise
