@@ -62,7 +62,9 @@ class UniformStorageSampler:
             raise RuntimeError("cannot sample from an empty storage")
         index = torch.randint(size, (self.batch_size,), device=self.storage.device)
         data = getattr(self.storage, "_storage", None)
-        leaves = _plain_leaves(data) if type(data) is TensorDict and data.batch_dims == 1 else None
+        if not isinstance(data, TensorDict) or type(data) is not TensorDict or data.batch_dims != 1:
+            return self.storage.get(index)
+        leaves = _plain_leaves(data)
         if not leaves:
             return self.storage.get(index)
         return TensorDict(
