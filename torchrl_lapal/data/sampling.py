@@ -62,22 +62,19 @@ class UniformStorageSampler:
             raise RuntimeError("cannot sample from an empty storage")
         index = torch.randint(size, (self.batch_size,), device=self.storage.device)
         data = getattr(self.storage, "_storage", None)
-        if not isinstance(data, TensorDict) or type(data) is not TensorDict or data.batch_dims != 1:
+        if not isinstance(data, TensorDict) or data.batch_dims != 1:
             return self.storage.get(index)
         leaves = _plain_leaves(data)
         if not leaves:
             return self.storage.get(index)
         return TensorDict(
-            {
-                k: t.index_select(0, index if t.device == index.device else index.to(t.device))
-                for k, t in leaves.items()
-            },
+            {k: t.index_select(0, index.to(t.device)) for k, t in leaves.items()},
             batch_size=[self.batch_size],
             device=data.device,
         )
 
 
-def _plain_leaves(data: TensorDict, prefix: tuple[str, ...] = ()) -> dict | None:
+def _plain_leaves(data: TensorDictBase, prefix: tuple[str, ...] = ()) -> dict | None:
     """``{nested key: tensor}`` of a tree of plain TensorDicts and tensors, else ``None``.
 
     ``None`` (read with ``storage.get``) for anything a flat gather would not rebuild
@@ -85,13 +82,13 @@ def _plain_leaves(data: TensorDict, prefix: tuple[str, ...] = ()) -> dict | None
     mapped tensors), nested TensorDicts with more batch dimensions or none of their
     own entries, dimension names.
     """
-    if any(n is not None for n in data.names):
+    if type(data) is not TensorDict or any(n is not None for n in data.names):
         return None
     out: dict = {}
     for key, value in data.items():
         if type(value) is torch.Tensor:
             out[(*prefix, key) if prefix else key] = value
-        elif type(value) is TensorDict and value.batch_size == data.batch_size:
+        elif isinstance(value, TensorDictBase) and value.batch_size == data.batch_size:
             sub = _plain_leaves(value, (*prefix, key))
             if not sub:
                 return None
