@@ -153,20 +153,28 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def _seeds_reaching(
+    curves: list[dict], budget: int
+) -> dict[tuple[str, str], list[tuple[int, float]]]:
+    """Each (algo, seed)'s sorted (frames, normalized return) points, for curves reaching ``budget``."""
+    runs: dict[tuple[str, str], list[tuple[int, float]]] = {}
+    for c in curves:
+        point = (int(c["env_frames"]), float(c["normalized_return"]))
+        runs.setdefault((c["algo"], c["seed"]), []).append(point)
+    return {
+        key: sorted(points, key=lambda p: p[0])
+        for key, points in sorted(runs.items())
+        if max(f for f, _ in points) >= budget
+    }
+
+
 def at_budget(curves: list[dict], budget: int) -> dict[str, list[float]]:
     """Per algo: each seed's normalized return at its last evaluation <= budget."""
-    last: dict[tuple[str, str], tuple[int, float]] = {}
-    reached: set[tuple[str, str]] = set()
-    for c in curves:
-        key, frames = (c["algo"], c["seed"]), int(c["env_frames"])
-        if frames >= budget:
-            reached.add(key)
-        if frames <= budget and (key not in last or frames > last[key][0]):
-            last[key] = (frames, float(c["normalized_return"]))
     out: dict[str, list[float]] = {}
-    for (algo, seed), (_, value) in sorted(last.items()):
-        if (algo, seed) in reached:
-            out.setdefault(algo, []).append(value)
+    for (algo, _seed), points in _seeds_reaching(curves, budget).items():
+        inside = [value for frames, value in points if frames <= budget]
+        if inside:
+            out.setdefault(algo, []).append(inside[-1])
     return out
 
 
@@ -176,19 +184,13 @@ def largest_drop(curves: list[dict], budget: int) -> dict[str, list[float]]:
     Over the evaluations after frame 0 and up to ``budget``, for the seeds whose curve
     reaches ``budget``; 0 for a curve that never falls (a monotonic one).
     """
-    runs: dict[tuple[str, str], list[tuple[int, float]]] = {}
-    for c in curves:
-        frames = int(c["env_frames"])
-        runs.setdefault((c["algo"], c["seed"]), []).append((frames, float(c["normalized_return"])))
     out: dict[str, list[float]] = {}
-    for (algo, _seed), points in sorted(runs.items()):
-        if max(f for f, _ in points) < budget:
-            continue
-        inside = sorted(p for p in points if 0 < p[0] <= budget)
+    for (algo, _seed), points in _seeds_reaching(curves, budget).items():
+        inside = [value for frames, value in points if 0 < frames <= budget]
         if not inside:  # no evaluation to judge between frame 0 and the budget
             continue
-        best, drop = inside[0][1], 0.0
-        for _, value in inside:
+        best, drop = inside[0], 0.0
+        for value in inside:
             best = max(best, value)
             drop = max(drop, best - value)
         out.setdefault(algo, []).append(drop)

@@ -406,6 +406,25 @@ def test_largest_drop_measures_falls_below_the_running_best():
     assert largest_drop(sparse, 400) == {}  # nothing evaluated in (0, 400]: not "monotonic"
 
 
+def test_at_budget_takes_each_seeds_last_evaluation_up_to_the_budget():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import at_budget
+
+    curves = [
+        {"algo": algo, "seed": seed, "env_frames": str(f), "normalized_return": str(v)}
+        for algo, seed, points in (
+            ("lapal", "0", ((0, 0.0), (150, 0.4), (300, 0.8))),
+            ("lapal", "1", ((300, 0.6), (0, 0.1), (100, 0.3))),  # rows out of order
+            ("gail", "0", ((0, 0.0), (100, 0.2))),  # stops before 300 frames
+        )
+        for f, v in points
+    ]
+    assert at_budget(curves, 300) == {"lapal": pytest.approx([0.8, 0.6])}
+    # 200 frames: the last evaluation at or before it, for the seeds that got past it
+    assert at_budget(curves, 200) == {"lapal": pytest.approx([0.4, 0.3])}
+    assert at_budget(curves, 100) == {"lapal": pytest.approx([0.0, 0.3]), "gail": [0.2]}
+
+
 def test_regimes_report_tabulates_return_by_wall_clock(tmp_path):
     """``benchmarks/regimes.py report``: per regime, the last evaluation done by each minute mark."""
     for regime, norms in (("8envs_utd0.125", [0.1, 0.3, 0.5]), ("1env_utd1", [0.1, 0.4, 0.2])):
