@@ -460,3 +460,54 @@ def test_train_expert_confirms_the_target_before_stopping(tmp_path):
     meta = json.loads((tmp_path / "expert" / "expert.json").read_text())
     assert meta["stopped_at_target"] and meta["training_frames"] == 400
     assert json.loads((tmp_path / "expert" / "best.json").read_text())["episodes"] == 2
+
+
+def test_diagnose_measures_what_the_decoder_and_discriminator_read():
+    """Latent-blind networks: noise on the latent moves neither the action nor the logit."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from diagnose import diagnose
+
+    from torchrl_lapal.modules import ActionCVAE, Discriminator
+
+    torch.manual_seed(0)
+    obs, act = torch.randn(512, 5), torch.rand(512, 3) * 2 - 1
+    cvae, disc = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,)), Discriminator(5, 2)
+    seeing = diagnose(cvae, disc, obs, act, noise=(0.5,))
+    with torch.no_grad():  # zero the weights that read the latent (the last inputs)
+        cvae.decoder[0].weight[:, 5:] = 0
+        disc.net[0].weight[:, 5:] = 0
+    blind = diagnose(cvae, disc, obs, act, noise=(0.5,))
+    assert blind["action_mse_latent_noise_0.5"] == pytest.approx(blind["reconstruction_mse"])
+    assert blind["action_mse_uniform_latent"] == pytest.approx(blind["reconstruction_mse"])
+    assert blind["logit_uniform_latent"] == pytest.approx(blind["logit_expert"])
+    assert blind["logit_other_states_latent"] == pytest.approx(blind["logit_expert"])
+    # the untouched networks do read the latent
+    assert seeing["action_mse_uniform_latent"] != pytest.approx(seeing["reconstruction_mse"])
+    assert seeing["logit_uniform_latent"] != pytest.approx(seeing["logit_expert"])
+    assert seeing["pairs"] == 512 and seeing["posterior_std_median"] > 0
+
+
+DIAGNOSE = [sys.executable, str(ROOT / "benchmarks" / "diagnose.py")]
+
+
+def test_diagnose_reads_a_run_folder(tmp_path):
+    assert _run(tmp_path, "algo=lapal").returncode == 0
+    out = tmp_path / "diag.md"
+    proc = subprocess.run(
+        [*DIAGNOSE, str(tmp_path / "run"), "--noise", "0.1", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert proc.returncode == 0, proc.stderr
+    table = out.read_text()
+    assert "| action MSE, latent noise std 0.1 |" in table and "| run |" in table
+    metrics = json.loads(out.with_suffix(".json").read_text())["run"]["metrics"]
+    assert metrics["pairs"] > 0 and metrics["reconstruction_mse"] >= 0
+    missing = subprocess.run(
+        [*DIAGNOSE, str(tmp_path)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert missing.returncode != 0 and "config.json not found" in missing.stderr
