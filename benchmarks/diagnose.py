@@ -16,9 +16,15 @@ For each run folder of ``examples/lapal_sac.py`` (``algo=lapal``) it loads the
 * how sensitive the decoder is: the action MSE when Gaussian noise of each
   ``--noise`` std is added to the expert latents, and with uniform random latents;
 * what the discriminator reads: its mean logit (positive means "expert") on the
-  expert pairs, on expert states with noised latents, with uniform random latents,
-  and with the latents of other expert states. A logit that stays high when the
-  latent is replaced means the verdict rests on the state, not on the latent action.
+  expert pairs, and on expert states with noised latents, with uniform random latents
+  and with the latents of other expert states. Each replaced latent ``z`` is passed
+  the way the discriminator sees agent data in training: decoded to an action, then
+  re-encoded, ``encode(s, decode(s, z))``. A logit that stays high when the latent is
+  replaced means the verdict rests on the state, not on the latent action.
+
+Only task-agnostic LAPAL runs trained with a discriminator are accepted (the CVAE of a
+task-aware run moves during the game; an ``env_reward`` run never trains its
+discriminator).
 
 It prints a markdown table (one column per run) and writes it to ``--out`` when given,
 with the numbers as JSON beside it (``.json``). Everything runs on the CPU, seeded.
@@ -61,11 +67,18 @@ def load_run(run: Path) -> tuple[dict, ActionCVAE, Discriminator, dict]:
     if config.get("mode", "task_agnostic") != "task_agnostic":
         # Task-aware runs keep their moving encoder elsewhere; the frozen-CVAE view would mislead.
         raise ValueError(f"{run}: mode={config['mode']!r}; only task-agnostic runs are diagnosed")
-    demos_dir = Path(config["demos_path"]) if config.get("demos_path") else run / "demos"
-    if not demos_dir.is_absolute() and not demos_dir.exists():
-        demos_dir = ROOT / demos_dir
-    demos = load_demonstrations(demos_dir)
-    obs_dim, act_dim = demos["observation"].shape[-1], demos["action"].shape[-1]
+    if config.get("env_reward"):
+        raise ValueError(f"{run}: env_reward=true, its discriminator was never trained")
+    if config.get("demos_path"):
+        # examples/lapal_sac.py runs from the repo root (the harness too): resolve from there
+        demos_dir = Path(config["demos_path"])
+        if not demos_dir.is_absolute():
+            demos_dir = ROOT / demos_dir
+    else:
+        demos_dir = run / "demos"
+    act_dim = ckpt["cvae"]["action_loc"].shape[-1]
+    demos = load_demonstrations(demos_dir, action_dim=act_dim)
+    obs_dim = demos["observation"].shape[-1]
     cvae = ActionCVAE(obs_dim, act_dim, latent_dim=config["latent_dim"])
     cvae.load_state_dict(ckpt["cvae"])  # the action bounds are buffers: restored here
     disc = Discriminator(obs_dim, config["latent_dim"], spectral_norm=config["spectral_norm"])
@@ -89,13 +102,13 @@ def diagnose(
     mean, std = cvae.posterior(obs, act)
     z = cvae.squash(mean)
     bound = cvae.latent_bound
-
-    def noisy(s: float) -> torch.Tensor:
-        eps = torch.randn(z.shape, generator=gen)
-        return (z + s * eps).clamp(-bound * (1 - 1e-3), bound * (1 - 1e-3))
-
+    # One draw of each kind: a noise level's numbers do not depend on the other levels.
+    eps = torch.randn(z.shape, generator=gen)
     uniform = (torch.rand(z.shape, generator=gen) * 2 - 1) * bound
     shuffled = z[torch.randperm(len(z), generator=gen)]
+
+    def noisy(s: float) -> torch.Tensor:
+        return (z + s * eps).clamp(-bound * (1 - 1e-3), bound * (1 - 1e-3))
 
     def action_mse(latent: torch.Tensor) -> float:
         return float((cvae.decode(obs, latent) - act).pow(2).mean())
@@ -103,11 +116,16 @@ def diagnose(
     def logit(latent: torch.Tensor) -> float:
         return float(disc(obs, latent).mean())
 
+    def seen(latent: torch.Tensor) -> torch.Tensor:
+        """The latent as the discriminator sees it in training: decoded, then re-encoded."""
+        return cvae.encode(obs, cvae.decode(obs, latent))
+
+    flat = z.abs().flatten()
     out = {
         "pairs": float(len(obs)),
         "posterior_std_median": float(std.median()),
         "latent_std_per_dim": float(z.std(0).mean()),
-        "latent_abs_q99": float(torch.quantile(z.abs().flatten(), 0.99)),
+        "latent_abs_q99": float(flat.kthvalue(max(1, round(0.99 * flat.numel()))).values),
         "reconstruction_mse": action_mse(z),
         "action_variance": float(act.var(0).mean()),
     }
@@ -116,9 +134,9 @@ def diagnose(
     out["action_mse_uniform_latent"] = action_mse(uniform)
     out["logit_expert"] = logit(z)
     for s in noise:
-        out[f"logit_latent_noise_{s:g}"] = logit(noisy(s))
-    out["logit_uniform_latent"] = logit(uniform)
-    out["logit_other_states_latent"] = logit(shuffled)
+        out[f"logit_latent_noise_{s:g}"] = logit(seen(noisy(s)))
+    out["logit_uniform_latent"] = logit(seen(uniform))
+    out["logit_other_states_latent"] = logit(seen(shuffled))
     return out
 
 
@@ -131,8 +149,8 @@ ROWS = {
     "action_variance": "expert action variance (per dimension)",
     "action_mse_uniform_latent": "action MSE, uniform random latents",
     "logit_expert": "discriminator logit, expert pairs",
-    "logit_uniform_latent": "discriminator logit, expert states + uniform random latents",
-    "logit_other_states_latent": "discriminator logit, expert states + other states' latents",
+    "logit_uniform_latent": "discriminator logit, expert states + uniform random latents*",
+    "logit_other_states_latent": "discriminator logit, expert states + other states' latents*",
 }
 
 
@@ -142,7 +160,7 @@ def row_label(key: str) -> str:
         ("logit_latent_noise_", "discriminator logit, expert latents + noise std "),
     ):
         if key.startswith(prefix):
-            return what + key.removeprefix(prefix)
+            return what + key.removeprefix(prefix) + ("*" if prefix.startswith("logit") else "")
     return ROWS[key]
 
 
@@ -160,7 +178,13 @@ def markdown(results: dict[str, dict]) -> str:
             cells.append(f"{v:,.0f}" if key == "pairs" else f"{v:.4g}")
         lines.append(f"| {row_label(key)} | " + " | ".join(cells) + " |")
     frames = ", ".join(f"{n}: {results[n]['frames']:,}" for n in names if results[n]["frames"])
-    lines += ["", f"Checkpoints at env frames {frames}." if frames else ""]
+    lines += [
+        "",
+        "Logits: positive means expert. *: the replaced latent z is passed as agent data is "
+        "in training, re-encoded from its decoded action, encode(s, decode(s, z)).",
+    ]
+    if frames:
+        lines += ["", f"Checkpoints at env frames {frames}."]
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -170,6 +194,8 @@ def main(argv=None) -> None:
     p.add_argument("--noise", type=float, nargs="+", default=list(NOISE))
     p.add_argument("--out", type=Path, help="markdown file to write (and .json beside it)")
     args = p.parse_args(argv)
+    if args.out is not None and args.out.suffix == ".json":
+        p.error("--out names the markdown file; the .json is written beside it")
     torch.set_num_threads(1)
     results = {}
     for run in args.runs:

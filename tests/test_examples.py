@@ -473,6 +473,10 @@ def test_diagnose_measures_what_the_decoder_and_discriminator_read():
     obs, act = torch.randn(512, 5), torch.rand(512, 3) * 2 - 1
     cvae, disc = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,)), Discriminator(5, 2)
     seeing = diagnose(cvae, disc, obs, act, noise=(0.5,))
+    # a noise level's numbers do not depend on which other levels are measured
+    both = diagnose(cvae, disc, obs, act, noise=(0.1, 0.5))
+    assert both["action_mse_latent_noise_0.5"] == seeing["action_mse_latent_noise_0.5"]
+    assert both["action_mse_latent_noise_0.1"] < seeing["action_mse_latent_noise_0.5"]
     with torch.no_grad():  # zero the weights that read the latent (the last inputs)
         cvae.decoder[0].weight[:, 5:] = 0
         disc.net[0].weight[:, 5:] = 0
@@ -484,6 +488,8 @@ def test_diagnose_measures_what_the_decoder_and_discriminator_read():
     # the untouched networks do read the latent
     assert seeing["action_mse_uniform_latent"] != pytest.approx(seeing["reconstruction_mse"])
     assert seeing["logit_uniform_latent"] != pytest.approx(seeing["logit_expert"])
+    assert seeing["logit_other_states_latent"] != pytest.approx(seeing["logit_expert"])
+    assert seeing["action_mse_latent_noise_0.5"] > seeing["reconstruction_mse"]
     assert seeing["pairs"] == 512 and seeing["posterior_std_median"] > 0
 
 
@@ -511,3 +517,23 @@ def test_diagnose_reads_a_run_folder(tmp_path):
         cwd=ROOT,
     )
     assert missing.returncode != 0 and "config.json not found" in missing.stderr
+
+
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [
+        ({"algo": "gail"}, "not a LAPAL run"),
+        ({"algo": "lapal", "mode": "task_aware"}, "only task-agnostic runs"),
+        ({"algo": "lapal", "mode": "task_agnostic", "env_reward": True}, "never trained"),
+    ],
+)
+def test_diagnose_rejects_runs_it_cannot_read(tmp_path, config, message):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from diagnose import load_run
+
+    from torchrl_lapal.trainers.pipeline import save_checkpoint
+
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    save_checkpoint(tmp_path / "checkpoint.pt", {"cvae": {}, "frames": 0})
+    with pytest.raises(ValueError, match=message):
+        load_run(tmp_path)
