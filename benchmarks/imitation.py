@@ -101,6 +101,8 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
     results, curves = [], []
     for summary in sorted((out / "runs").glob("*/summary.json")):
         row = {**json.loads(summary.read_text()), "run": summary.parent.name}
+        # A resumed run's summary has the last session's wall_s and the whole run's total.
+        row["wall_s"] = row.get("total_wall_s", row["wall_s"])
         parts = summary.parent.name.split("__")  # the harness names runs <env>__<algo>__<seed>
         if len(parts) == 3:
             row["algo"] = parts[1]

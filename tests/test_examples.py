@@ -381,6 +381,22 @@ def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
     assert (tmp_path / "curves.png").stat().st_size > 1000
 
 
+def test_tidy_results_count_a_resumed_runs_whole_wall_time(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import write_tidy
+
+    for name, extra in (("E__lapal__0", {"total_wall_s": 900.0}), ("E__gail__0", {})):
+        run = tmp_path / "runs" / name
+        run.mkdir(parents=True)
+        summary = {"env": "E", "algo": "x", "seed": 0, "wall_s": 100.0, **extra}
+        (run / "summary.json").write_text(json.dumps(summary))
+        (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n")
+    results, curves = write_tidy(tmp_path)
+    walls = {r["run"]: r["wall_s"] for r in results}
+    assert walls == {"E__lapal__0": 900.0, "E__gail__0": 100.0}  # older summaries: wall_s
+    assert sorted(c["algo"] for c in curves) == ["gail", "lapal"]
+
+
 def test_largest_drop_measures_falls_below_the_running_best():
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from imitation import largest_drop
