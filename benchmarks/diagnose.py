@@ -204,7 +204,10 @@ def main(argv=None) -> None:
         metrics = diagnose(
             cvae, disc, demos["observation"], demos["action"], noise=tuple(args.noise)
         )
-        name = run.name if run.name not in results else str(run)
+        # harness layout <out>/runs/<run>: name the column <out>/<run>
+        name = f"{run.parent.parent.name}/{run.name}" if run.parent.name == "runs" else run.name
+        if name in results:
+            name = str(run)
         results[name] = {"env": config["env"], "frames": extra["frames"], "metrics": metrics}
     text = markdown(results)
     print(text)
