@@ -155,12 +155,12 @@ ROWS = {
 
 
 def row_label(key: str) -> str:
-    for prefix, what in (
-        ("action_mse_latent_noise_", "action MSE, latent noise std "),
-        ("logit_latent_noise_", "discriminator logit, expert latents + noise std "),
+    for prefix, what, mark in (
+        ("action_mse_latent_noise_", "action MSE, latent noise std ", ""),
+        ("logit_latent_noise_", "discriminator logit, expert latents + noise std ", "*"),
     ):
         if key.startswith(prefix):
-            return what + key.removeprefix(prefix) + ("*" if prefix.startswith("logit") else "")
+            return what + key.removeprefix(prefix) + mark
     return ROWS[key]
 
 
@@ -210,11 +210,11 @@ def main(argv=None) -> None:
             name = str(run)
         results[name] = {"env": config["env"], "frames": extra["frames"], "metrics": metrics}
     text = markdown(results)
-    print(text)
-    if args.out:
+    if args.out:  # written before printing: a closed pipe (`| head`) does not lose the files
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text)
         args.out.with_suffix(".json").write_text(json.dumps(results, indent=2) + "\n")
+    print(text)
 
 
 if __name__ == "__main__":
