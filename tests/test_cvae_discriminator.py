@@ -107,3 +107,33 @@ def test_spectral_norm_bounds_layer_norms():
     for layer in disc.net:
         if isinstance(layer, torch.nn.Linear):
             assert torch.linalg.matrix_norm(layer.weight, ord=2) < 1.1
+
+
+def test_networks_compiled_match_eager_with_unfused_bias():
+    """Under torch.compile the Linear layers run as matmul + bias add (modules.functional.linear)."""
+    from torch._inductor.utils import run_and_get_code
+
+    torch.manual_seed(0)
+    obs, act = torch.randn(32, 6), torch.rand(32, 3) * 2 - 1
+    disc = Discriminator(6, 3, num_cells=(16, 16))
+    cvae = ActionCVAE(6, 3, latent_dim=2, num_cells=(16, 16))
+    z = cvae.encode(obs, act)
+
+    def both(o, a):
+        return disc(o, a), cvae.encode(o, a), cvae.decode(o, cvae.encode(o, a))
+
+    eager = both(obs, act)
+    compiled, code = run_and_get_code(torch.compile(both), obs, act)
+    for e, c in zip(eager, compiled, strict=True):
+        torch.testing.assert_close(c, e, rtol=1e-5, atol=1e-5)
+    assert z.shape == (32, 2)
+    # the bias adds were not folded back into addmm (the copy this path exists to avoid)
+    assert "addmm" not in "\n".join(code)
+    # gradients through the compiled discriminator match the eager ones
+    grads = []
+    for fn in (disc, torch.compile(disc)):
+        disc.zero_grad()
+        fn(obs, act).sum().backward()
+        grads.append([p.grad.clone() for p in disc.parameters()])
+    for e, c in zip(*grads, strict=True):
+        torch.testing.assert_close(c, e, rtol=1e-4, atol=1e-5)

@@ -220,7 +220,8 @@ def test_cpp_wrapper_failure_falls_back_to_the_python_wrapper(monkeypatch):
     with pytest.warns(UserWarning, match="Python wrapper"):
         out = step(_batch())
     assert step.compiled and not step.cpp_wrapper and torch.isfinite(out["loss_qvalue"])
-    assert [bool(c.get("options")) for c in calls] == [True, False]
+    assert [c["options"]["cpp_wrapper"] for c in calls] == [True, False]
+    assert all(c["options"]["cpp.use_decompose_tanh"] for c in calls)  # the default
     assert not SACUpdater(copy.deepcopy(fast), compile=True, compile_mode="default").cpp_wrapper
 
 

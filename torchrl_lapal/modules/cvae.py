@@ -10,6 +10,8 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.modules import MLP
 
+from torchrl_lapal.modules.functional import sequential
+
 __all__ = ["ActionCVAE"]
 
 _LOG_STD_MIN, _LOG_STD_MAX = -5.0, 5.0
@@ -110,7 +112,7 @@ class ActionCVAE(nn.Module):
         self, observation: torch.Tensor, action: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and standard deviation of the Gaussian over the pre-squash latent ``u``."""
-        out = self.encoder(torch.cat([self._cast(observation), self._cast(action)], -1))
+        out = sequential(self.encoder, torch.cat([self._cast(observation), self._cast(action)], -1))
         mean, log_std = out.chunk(2, -1)
         return mean, log_std.clamp(_LOG_STD_MIN, _LOG_STD_MAX).exp()
 
@@ -141,7 +143,7 @@ class ActionCVAE(nn.Module):
             frozen = {k: v.detach() for k, v in self.decoder.named_parameters()}
             out = torch.func.functional_call(self.decoder, frozen, (x,))
         else:
-            out = self.decoder(x)
+            out = sequential(self.decoder, x)
         return self.action_loc + self.action_scale * torch.tanh(out)
 
     def sample_latent(

@@ -10,6 +10,8 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.modules import MLP
 
+from torchrl_lapal.modules.functional import sequential
+
 __all__ = ["Discriminator"]
 
 
@@ -71,7 +73,7 @@ class Discriminator(nn.Module):
 
     def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         dtype = next(self.parameters()).dtype
-        logits = self.net(torch.cat([observation.to(dtype), action.to(dtype)], -1))
+        logits = sequential(self.net, torch.cat([observation.to(dtype), action.to(dtype)], -1))
         if self.logit_clip is not None:
             logits = self.logit_clip * torch.tanh(logits / self.logit_clip)
         return logits

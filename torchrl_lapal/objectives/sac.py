@@ -52,6 +52,8 @@ from torchrl.objectives import SACLoss
 from torchrl.objectives.utils import ValueEstimators
 from torchrl.objectives.value import TD0Estimator
 
+from torchrl_lapal.modules.functional import linear
+
 __all__ = ["FastSACLoss"]
 
 _ACTIVATIONS = (nn.ReLU, nn.Tanh, nn.ELU, nn.LeakyReLU, nn.SiLU, nn.GELU)
@@ -94,7 +96,7 @@ def _mlp_structure(module: nn.Module, what: str) -> tuple[list[tuple[str, ...]],
 def _mlp(params: Sequence[Tensor], x: Tensor, activations: Sequence[nn.Module]) -> Tensor:
     n = len(params) // 2
     for i in range(n):
-        x = F.linear(x, params[2 * i], params[2 * i + 1])
+        x = linear(x, params[2 * i], params[2 * i + 1])
         if i < n - 1:
             x = activations[i](x)
     return x
@@ -106,8 +108,12 @@ def _ensemble_tail(
     """Critic ensemble from its first layer's observation part ``h0`` ``[E, B, H]`` on; ``[E, B]``."""
     x = h0 + torch.matmul(action, action_weight.transpose(1, 2))
     n = len(params) // 2
+    compiling = torch.compiler.is_compiling()
     for i in range(1, n):
-        x = torch.baddbmm(params[2 * i + 1].unsqueeze(1), activations[i - 1](x), params[2 * i].mT)
+        weight, bias = params[2 * i].mT, params[2 * i + 1].unsqueeze(1)
+        x = activations[i - 1](x)
+        # as in linear(): compiled, the bias add fuses into the next elementwise kernel
+        x = torch.bmm(x, weight) + bias if compiling else torch.baddbmm(bias, x, weight)
     return x.squeeze(-1)
 
 
@@ -323,8 +329,8 @@ class FastSACLoss(SACLoss):
 
     def _critic_obs_part(self, critic_params: Sequence[Tensor], obs: Tensor) -> Tensor:
         w0 = critic_params[0][..., : self._obs_dim]  # [E, H, obs]
-        h = torch.matmul(obs, w0.flatten(0, 1).T)  # one GEMM for the whole ensemble
-        return h.unflatten(-1, w0.shape[:2]).transpose(0, 1) + critic_params[1].unsqueeze(1)
+        h = torch.matmul(w0.flatten(0, 1), obs.mT)  # one GEMM for the whole ensemble
+        return h.unflatten(0, w0.shape[:2]).transpose(1, 2) + critic_params[1].unsqueeze(1)
 
     def _critic_ensemble(self, critic_params: Sequence[Tensor], obs: Tensor, act: Tensor) -> Tensor:
         h0 = self._critic_obs_part(critic_params, obs)

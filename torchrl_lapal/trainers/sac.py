@@ -60,6 +60,13 @@ class SACUpdater:
             parameters are on the CPU (measured there with
             ``benchmarks/throughput.py``: +5.4% updates/s for the LAPAL step at
             HalfCheetah sizes, +2.7% at Humanoid sizes).
+        decompose_tanh (bool, optional): inside the compiled step on the CPU, compute
+            ``tanh`` (the discriminator's activations, the policy's squashing) as
+            ``2 / (1 + exp(-2x)) - 1`` in float32 (Inductor's
+            ``cpp.use_decompose_tanh``) instead of Sleef's vectorised ``tanh``.
+            Faster; its largest absolute deviation from the exact value is
+            1.8e-7, against 6e-8 for Sleef's (measured over [-20, 20]). Ignored
+            when ``compile_mode`` is given, like ``cpp_wrapper``. Defaults to ``True``.
         reward_fn (callable, optional): ``(observation, action) -> reward`` that
             replaces the batch's ``("next", reward)`` before the losses (for example
             :meth:`~torchrl_lapal.DiscriminatorReward.reward`); evaluated without
@@ -93,6 +100,7 @@ class SACUpdater:
         compile: bool | str = False,
         compile_mode: str | None = None,
         cpp_wrapper: bool | None = None,
+        decompose_tanh: bool = True,
         reward_fn: RewardFn | None = None,
         reward_keys: tuple[NestedKey, NestedKey] = ("observation", "action"),
     ) -> None:
@@ -122,6 +130,7 @@ class SACUpdater:
             first = next(iter(loss.parameters()), None)
             cpp_wrapper = first is None or first.device.type == "cpu"
         self.cpp_wrapper = bool(cpp_wrapper) and compile_mode is None
+        self.decompose_tanh = decompose_tanh
         self._compiled_step: Any = None
         self._state_lists: tuple | None = None
         if self.compiled:
@@ -295,9 +304,13 @@ class SACUpdater:
         return TensorDict(dict(zip(names, metrics.unbind(0), strict=True)), batch_size=[])
 
     def _compile(self) -> Callable:
-        if self.cpp_wrapper:
-            return torch.compile(self._functional_step, options={"cpp_wrapper": True})
-        return torch.compile(self._functional_step, mode=self._compile_mode)
+        if self._compile_mode is not None:  # torch.compile takes a mode or options, not both
+            return torch.compile(self._functional_step, mode=self._compile_mode)
+        options: dict[str, Any] = {
+            "cpp_wrapper": self.cpp_wrapper,
+            "cpp.use_decompose_tanh": self.decompose_tanh,
+        }
+        return torch.compile(self._functional_step, options=options)
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
         out = self._compiled(batch) if self.compiled else self._eager_step(batch)
