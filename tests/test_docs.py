@@ -21,6 +21,7 @@ PUBLIC_MODULES = [
     "torchrl_lapal.data",
     "torchrl_lapal.trainers",
     "torchrl_lapal.modules.sac",
+    "torchrl_lapal.modules.functional",
     "torchrl_lapal.viz",
     "torchrl_lapal.utils",
 ]

@@ -18,6 +18,13 @@ def linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
     activation), saving that copy. Eagerly, ``addmm`` is the faster of the two.
     The result is the same up to float rounding (the bias is added after the
     product instead of before its accumulation).
+
+    Examples:
+        >>> import torch
+        >>> x, w, b = torch.randn(4, 3), torch.randn(5, 3), torch.randn(5)
+        >>> compiled = torch.compile(linear)(x, w, b)
+        >>> torch.allclose(compiled, torch.nn.functional.linear(x, w, b), atol=1e-6)
+        True
     """
     if not torch.compiler.is_compiling():
         return F.linear(x, weight, bias)
@@ -29,7 +36,11 @@ def linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
 
 
 def sequential(net: nn.Sequential, x: Tensor) -> Tensor:
-    """``net(x)`` for a sequential MLP, its ``nn.Linear`` layers through :func:`linear`."""
+    """``net(x)`` for a sequential MLP, its ``nn.Linear`` layers through :func:`linear`.
+
+    Used by :class:`~torchrl_lapal.Discriminator` and :class:`~torchrl_lapal.ActionCVAE`,
+    so that they run this way inside the compiled SAC step. Eagerly it is ``net(x)``.
+    """
     if not torch.compiler.is_compiling():
         return net(x)
     for layer in net:
