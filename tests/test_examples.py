@@ -553,3 +553,33 @@ def test_diagnose_rejects_runs_it_cannot_read(tmp_path, config, message):
     save_checkpoint(tmp_path / "checkpoint.pt", {"cvae": {}, "frames": 0})
     with pytest.raises(ValueError, match=message):
         load_run(tmp_path)
+
+
+@pytest.mark.slow
+def test_step_ablation_writes_its_table(tmp_path):
+    """``benchmarks/step_ablation.py``: the undone variants build, compile and are timed."""
+    cmd = [
+        sys.executable,
+        str(ROOT / "benchmarks" / "step_ablation.py"),
+        "--envs",
+        "HalfCheetah-v5",
+        "--variants",
+        "current",
+        "all_undone",
+        "--repeats",
+        "2",
+        "--updates",
+        "3",
+        "--stored",
+        "2048",
+        "--out",
+        str(tmp_path),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "ablation.csv").open()))
+    assert [r["variant"] for r in rows] == ["current", "all_undone"]
+    assert all(float(r["updates_per_s_median"]) > 0 for r in rows)
+    assert "`all_undone`" in (tmp_path / "ablation.md").read_text()

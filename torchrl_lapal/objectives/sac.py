@@ -11,6 +11,14 @@ TensorDict is built inside the loss. The same computation is exposed on plain
 tensors by :meth:`FastSACLoss.functional_losses`, which
 :class:`~torchrl_lapal.trainers.SACUpdater` differentiates with ``torch.func`` and
 compiles together with the Adam step, the target update and reward relabelling.
+Two layout choices serve that compiled step (``benchmarks/step_ablation.py`` times
+them): under ``torch.compile`` the bias adds are kept out of the matrix products
+(:func:`~torchrl_lapal.modules.functional.linear`), so Inductor fuses them into the
+activations instead of copying each broadcast bias into an ``addmm`` output, and the
+critics' first layer is computed as ``W @ obs^T``, so that its weight gradient comes
+out in the weight's own layout and Adam reads it contiguously (at Humanoid sizes that
+``[2, 256, 352]`` weight, 348 observation + 4 latent inputs, is the largest
+of the update).
 
 The losses are those of SAC v2 with automatic entropy tuning, exactly as in
 ``SACLoss`` (``tests/test_fast_sac.py`` checks losses and gradients against it):
