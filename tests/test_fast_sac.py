@@ -225,6 +225,20 @@ def test_cpp_wrapper_failure_falls_back_to_the_python_wrapper(monkeypatch):
     assert not SACUpdater(copy.deepcopy(fast), compile=True, compile_mode="default").cpp_wrapper
 
 
+def test_each_compiled_updater_has_its_own_dynamo_cache(monkeypatch):
+    """Dynamo caches graphs per code object (recompile_limit of them); updaters must not share one.
+
+    Sharing would make the (limit + 1)-th compiled updater of a process run eagerly
+    without a word; here that is made an error, with a limit of 2.
+    """
+    monkeypatch.setattr(torch._dynamo.config, "recompile_limit", 2)
+    monkeypatch.setattr(torch._dynamo.config, "fail_on_recompile_limit_hit", True)
+    for _ in range(3):
+        step = SACUpdater(_pair()[1], compile=True)
+        out = step(_batch())
+        assert step.compiled and torch.isfinite(out["loss_qvalue"])
+
+
 def test_rejects_what_it_does_not_implement():
     spec, actor, critic = _nets()
     value = TensorDictModule(nn.Linear(OBS, 1), ["observation"], ["state_value"])

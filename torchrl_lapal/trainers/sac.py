@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import types
 import warnings
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -303,14 +304,30 @@ class SACUpdater:
         names = loss.output_names
         return TensorDict(dict(zip(names, metrics.unbind(0), strict=True)), batch_size=[])
 
+    def _own_step(self) -> Callable:
+        """``self._functional_step`` on a copy of its code object.
+
+        Dynamo keeps its compiled graphs per code object, at most
+        ``torch._dynamo.config.recompile_limit`` (8) of them: every updater would share
+        ``_functional_step``'s code, so from the ninth compiled updater in a process on,
+        a step would silently run eagerly. A code object of its own gives each updater
+        its own cache.
+        """
+        fn = type(self)._functional_step
+        code = fn.__code__.replace()
+        own = types.FunctionType(code, fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__)
+        own.__kwdefaults__ = fn.__kwdefaults__
+        return types.MethodType(own, self)
+
     def _compile(self) -> Callable:
+        step = self._own_step()
         if self._compile_mode is not None:  # torch.compile takes a mode or options, not both
-            return torch.compile(self._functional_step, mode=self._compile_mode)
+            return torch.compile(step, mode=self._compile_mode)
         options: dict[str, Any] = {
             "cpp_wrapper": self.cpp_wrapper,
             "cpp.use_decompose_tanh": self.decompose_tanh,
         }
-        return torch.compile(self._functional_step, options=options)
+        return torch.compile(step, options=options)
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
         out = self._compiled(batch) if self.compiled else self._eager_step(batch)
