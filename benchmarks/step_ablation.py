@@ -14,8 +14,11 @@ robin, ``--repeats`` x ``--updates`` updates each). Variants:
 - ``addmm_bias``: the bias inside the GEMMs (``F.linear`` / ``baddbmm``) in the SAC
   networks and the discriminator, as before ``torchrl_lapal.modules.functional.linear``:
   Inductor then emits ``addmm``, which copies the broadcast bias into each output first;
-- ``obs_x_weight``: the critics' first-layer GEMM as ``obs @ W^T`` (its weight gradient
-  then comes out transposed and Adam reads it across the rows);
+- ``obs_x_weight`` / ``weight_x_obs``: the critics' first-layer GEMM always as
+  ``obs @ W^T`` (its weight gradient comes out transposed and Adam reads it across the
+  rows) / always as ``W @ obs^T`` (the hidden activations come out transposed);
+  ``current`` picks the second when the observation has more features than the batch
+  has rows (Humanoid), the first otherwise;
 - ``all_undone``: the three together, the compiled step as of commit ``b6f2f86``.
 
 The undone variants swap the earlier formulation in on their own loss/discriminator
@@ -45,7 +48,7 @@ import throughput as T
 
 import torchrl_lapal.objectives.sac as sac_module
 
-VARIANTS = ("current", "sleef_tanh", "addmm_bias", "obs_x_weight", "all_undone")
+VARIANTS = ("current", "sleef_tanh", "addmm_bias", "obs_x_weight", "weight_x_obs", "all_undone")
 # throughput.py's dims, and the default job's env (examples/lapal_sac.py: ArmReach-10)
 DIMS = {**T.DIMS, "ArmReach-10": (26, 10)}
 
@@ -72,6 +75,12 @@ def _obs_x_weight(self, critic_params, obs):
     w0 = critic_params[0][..., : self._obs_dim]
     h = torch.matmul(obs, w0.flatten(0, 1).T)
     return h.unflatten(-1, w0.shape[:2]).transpose(0, 1) + critic_params[1].unsqueeze(1)
+
+
+def _weight_x_obs(self, critic_params, obs):
+    w0 = critic_params[0][..., : self._obs_dim]
+    h = torch.matmul(w0.flatten(0, 1), obs.mT)
+    return h.unflatten(0, w0.shape[:2]).transpose(1, 2) + critic_params[1].unsqueeze(1)
 
 
 def _addmm_discriminator_forward(self, observation, action):
@@ -116,6 +125,8 @@ def build(variant: str, obs_dim: int, act_dim: int, stored: int):
         )
     if variant in ("obs_x_weight", "all_undone"):
         methods["_critic_obs_part"] = _obs_x_weight
+    if variant == "weight_x_obs":
+        methods["_critic_obs_part"] = _weight_x_obs
     if methods:
         loss.__class__ = type(f"{variant}_loss", (type(loss),), methods)
     if variant in ("sleef_tanh", "all_undone"):

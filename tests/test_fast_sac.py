@@ -60,10 +60,11 @@ def _pair(low=-1.0, high=1.0, **kwargs):
 
 @pytest.mark.parametrize("loss_function", ["smooth_l1", "l2"])
 @pytest.mark.parametrize("bounds", [(-1.0, 1.0), (-2.0, 0.5)])
-def test_same_losses_and_gradients_as_torchrl(loss_function, bounds):
+@pytest.mark.parametrize("n", [B, OBS - 1])  # first layer as obs @ W^T / as W @ obs^T
+def test_same_losses_and_gradients_as_torchrl(loss_function, bounds, n):
     ref, fast = _pair(*bounds, loss_function=loss_function, min_alpha=0.01, max_alpha=10.0)
     assert set(ref.state_dict()) == set(fast.state_dict())  # checkpoints interchange
-    batch = _batch(*bounds)
+    batch = _batch(*bounds, n=n)
     outs, grads = [], []
     for loss in (ref, fast):
         torch.manual_seed(1)  # same noise: FastSACLoss draws it in SACLoss's order
@@ -100,10 +101,11 @@ def _relabel_fn():
     return lambda obs, act: torch.cat([obs, act], -1) @ w
 
 
-def test_updater_paths_agree_and_relabel_inside_the_step():
+@pytest.mark.parametrize("n", [B, OBS - 1])  # first layer as obs @ W^T / as W @ obs^T
+def test_updater_paths_agree_and_relabel_inside_the_step(n):
     """5 steps: SACLoss+Adam+SoftUpdate == FastSACLoss eager == compiled, rewards from reward_fn."""
     reward_fn = _relabel_fn()
-    batch = _batch(-2.0, 0.5)
+    batch = _batch(-2.0, 0.5, n=n)
     relabelled = batch.clone()
     relabelled["next", "reward"] = reward_fn(batch["observation"], batch["action"]).unsqueeze(-1)
     ref, fast = _pair(-2.0, 0.5)
@@ -225,18 +227,17 @@ def test_cpp_wrapper_failure_falls_back_to_the_python_wrapper(monkeypatch):
     assert not SACUpdater(copy.deepcopy(fast), compile=True, compile_mode="default").cpp_wrapper
 
 
-def test_each_compiled_updater_has_its_own_dynamo_cache(monkeypatch):
+def test_each_compiled_updater_has_its_own_dynamo_cache():
     """Dynamo caches graphs per code object (recompile_limit of them); updaters must not share one.
 
     Sharing would make the (limit + 1)-th compiled updater of a process run eagerly
     without a word; here that is made an error, with a limit of 2.
     """
-    monkeypatch.setattr(torch._dynamo.config, "recompile_limit", 2)
-    monkeypatch.setattr(torch._dynamo.config, "fail_on_recompile_limit_hit", True)
-    for _ in range(3):
-        step = SACUpdater(_pair()[1], compile=True)
-        out = step(_batch())
-        assert step.compiled and torch.isfinite(out["loss_qvalue"])
+    with torch._dynamo.config.patch(recompile_limit=2, fail_on_recompile_limit_hit=True):
+        for _ in range(3):
+            step = SACUpdater(_pair()[1], compile=True)
+            out = step(_batch())
+            assert step.compiled and torch.isfinite(out["loss_qvalue"])
 
 
 def test_rejects_what_it_does_not_implement():

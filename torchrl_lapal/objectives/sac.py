@@ -14,11 +14,12 @@ compiles together with the Adam step, the target update and reward relabelling.
 Two layout choices serve that compiled step (``benchmarks/step_ablation.py`` times
 them): under ``torch.compile`` the bias adds are kept out of the matrix products
 (:func:`~torchrl_lapal.modules.functional.linear`), so Inductor fuses them into the
-activations instead of copying each broadcast bias into an ``addmm`` output, and the
-critics' first layer is computed as ``W @ obs^T``, so that its weight gradient comes
-out in the weight's own layout and Adam reads it contiguously (at Humanoid sizes that
-``[2, 256, 352]`` weight, 348 observation + 4 latent inputs, is the largest
-of the update).
+activations instead of copying each broadcast bias into an ``addmm`` output, and
+with more observation features than batch rows the critics' first layer is computed
+as ``W @ obs^T``, so that its weight gradient comes out in the weight's own layout and
+Adam reads it contiguously (at Humanoid sizes that ``[2, 256, 352]`` weight, 348
+observation + 4 latent inputs, is the largest of the update); with fewer, as
+``obs @ W^T``, which keeps the hidden activations in row order.
 
 The losses are those of SAC v2 with automatic entropy tuning, exactly as in
 ``SACLoss`` (``tests/test_fast_sac.py`` checks losses and gradients against it):
@@ -337,8 +338,17 @@ class FastSACLoss(SACLoss):
 
     def _critic_obs_part(self, critic_params: Sequence[Tensor], obs: Tensor) -> Tensor:
         w0 = critic_params[0][..., : self._obs_dim]  # [E, H, obs]
-        h = torch.matmul(w0.flatten(0, 1), obs.mT)  # one GEMM for the whole ensemble
-        return h.unflatten(0, w0.shape[:2]).transpose(1, 2) + critic_params[1].unsqueeze(1)
+        bias = critic_params[1].unsqueeze(1)
+        # One GEMM for the whole ensemble, oriented so that the smaller of two tensors is
+        # the one read across its rows: W @ obs^T leaves the hidden activations transposed
+        # ([E, H, B]) and gives the weight's gradient in its own layout; obs @ W^T does
+        # the reverse. With more observation features than batch rows (Humanoid: 348 >
+        # 256), the transposed gradient would be the larger, so W @ obs^T.
+        if self._obs_dim > obs.shape[0]:
+            h = torch.matmul(w0.flatten(0, 1), obs.mT)
+            return h.unflatten(0, w0.shape[:2]).transpose(1, 2) + bias
+        h = torch.matmul(obs, w0.flatten(0, 1).mT)
+        return h.unflatten(-1, w0.shape[:2]).transpose(0, 1) + bias
 
     def _critic_ensemble(self, critic_params: Sequence[Tensor], obs: Tensor, act: Tensor) -> Tensor:
         h0 = self._critic_obs_part(critic_params, obs)
