@@ -241,6 +241,19 @@ def cmd_report(args) -> None:
     plot(args.out / "curves.png", curves, envs, algos)
 
 
+def seed_segments(by_frames: dict[int, list[float]]) -> tuple[int, list[int], list[int]]:
+    """``(n, full, fewer)``: the most seeds at any evaluation, the frames up to the last
+    evaluation that has them all, and the frames after it (where some seeds have stopped).
+
+    >>> seed_segments({10: [0.1, 0.2], 20: [0.3, 0.4], 30: [0.5]})
+    (2, [10, 20], [30])
+    """
+    xs = sorted(by_frames)
+    n = max(len(v) for v in by_frames.values())
+    last_full = max(i for i, x in enumerate(xs) if len(by_frames[x]) == n)
+    return n, xs[: last_full + 1], xs[last_full + 1 :]
+
+
 def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> None:
     import matplotlib
 
@@ -253,12 +266,25 @@ def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> N
         for c in curves:
             if c["algo"] == algo:
                 by_frames.setdefault(int(c["env_frames"]), []).append(float(c["normalized_return"]))
-        xs = sorted(by_frames)
-        m = [statistics.mean(by_frames[x]) for x in xs]
-        s = [statistics.pstdev(by_frames[x]) for x in xs]
+        if not by_frames:
+            continue
+        n, full, fewer = seed_segments(by_frames)
+        m = [statistics.mean(by_frames[x]) for x in full]
+        s = [statistics.pstdev(by_frames[x]) for x in full]
         style = "--" if algo.endswith("_env_reward") else "-"  # oracle references dashed
-        ax.plot(xs, m, style, label=f"{algo} (n={len(by_frames[xs[0]])})")
-        ax.fill_between(xs, [a - b for a, b in zip(m, s)], [a + b for a, b in zip(m, s)], alpha=0.2)
+        (line,) = ax.plot(full, m, style, label=f"{algo} (n={n})")
+        ax.fill_between(
+            full, [a - b for a, b in zip(m, s)], [a + b for a, b in zip(m, s)], alpha=0.2
+        )
+        if fewer:  # where some seeds have stopped: the mean of those left, dotted
+            xs = full[-1:] + fewer
+            ax.plot(
+                xs,
+                [statistics.mean(by_frames[x]) for x in xs],
+                ":",
+                color=line.get_color(),
+                label=f"{algo} (fewer seeds: n={min(len(by_frames[x]) for x in fewer)})",
+            )
     ax.axhline(1.0, color="k", ls="--", lw=0.8, label="expert")
     ax.set_title(", ".join(envs))
     ax.set_xlabel("env frames")

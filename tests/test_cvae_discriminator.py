@@ -117,7 +117,6 @@ def test_networks_compiled_match_eager_with_unfused_bias():
     obs, act = torch.randn(32, 6), torch.rand(32, 3) * 2 - 1
     disc = Discriminator(6, 3, num_cells=(16, 16))
     cvae = ActionCVAE(6, 3, latent_dim=2, num_cells=(16, 16))
-    z = cvae.encode(obs, act)
 
     def both(o, a):
         return disc(o, a), cvae.encode(o, a), cvae.decode(o, cvae.encode(o, a))
@@ -126,7 +125,6 @@ def test_networks_compiled_match_eager_with_unfused_bias():
     compiled, code = run_and_get_code(torch.compile(both), obs, act)
     for e, c in zip(eager, compiled, strict=True):
         torch.testing.assert_close(c, e, rtol=1e-5, atol=1e-5)
-    assert z.shape == (32, 2)
     # the bias adds were not folded back into addmm (the copy this path exists to avoid)
     assert "addmm" not in "\n".join(code)
     # gradients through the compiled discriminator match the eager ones
@@ -137,3 +135,30 @@ def test_networks_compiled_match_eager_with_unfused_bias():
         grads.append([p.grad.clone() for p in disc.parameters()])
     for e, c in zip(*grads, strict=True):
         torch.testing.assert_close(c, e, rtol=1e-4, atol=1e-5)
+
+
+def test_sequential_is_net_call_for_what_it_does_not_unroll():
+    """Compiled ``sequential`` equals ``net(x)`` where the net or a layer does more than its layers."""
+    from torch import nn
+    from torchrl.modules import MLP
+
+    from torchrl_lapal.modules.functional import sequential
+
+    class Doubled(nn.Linear):
+        def forward(self, x):
+            return 2 * super().forward(x)
+
+    torch.manual_seed(0)
+    x = torch.randn(5, 4)
+    hooked = nn.Sequential(nn.Linear(4, 6), nn.Tanh(), nn.Linear(6, 3))
+    hooked[2].register_forward_hook(lambda module, args, out: out + 1.0)
+    nets = [
+        MLP(in_features=4, out_features=(2, 3), num_cells=[8]),  # reshapes its output
+        hooked,
+        nn.Sequential(Doubled(4, 6), nn.ReLU(), nn.Linear(6, 3)),
+        nn.Sequential(nn.Linear(4, 6), nn.ReLU(), nn.Linear(6, 3)),  # unrolled
+    ]
+    for net in nets:
+        torch._dynamo.reset()
+        out = torch.compile(sequential)(net, x)
+        torch.testing.assert_close(out, net(x), rtol=1e-5, atol=1e-5)

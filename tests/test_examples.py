@@ -441,6 +441,25 @@ def test_at_budget_takes_each_seeds_last_evaluation_up_to_the_budget():
     assert at_budget(curves, 100) == {"lapal": pytest.approx([0.0, 0.3]), "gail": [0.2]}
 
 
+def test_report_figure_ends_the_n_seed_curve_where_a_seed_stops(tmp_path):
+    """The curve labelled n=2 covers only frames both seeds reached; the rest is drawn apart."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import plot, seed_segments
+
+    by_frames = {0: [0.0, 0.1], 100: [0.5, 0.7], 200: [0.9], 300: [1.1]}
+    assert seed_segments(by_frames) == (2, [0, 100], [200, 300])
+    assert seed_segments({0: [0.0], 100: [0.2]}) == (1, [0, 100], [])
+    # a seed missing an early evaluation: the full segment still runs to the last full one
+    assert seed_segments({0: [0.0], 100: [0.4, 0.5], 200: [0.6]}) == (2, [0, 100], [200])
+    curves = [
+        {"algo": "lapal", "env_frames": str(f), "normalized_return": str(v)}
+        for f, vs in by_frames.items()
+        for v in vs
+    ]
+    plot(tmp_path / "curves.png", curves, ["Walker2d-v5"], ["lapal", "gail"])  # gail: no rows
+    assert (tmp_path / "curves.png").stat().st_size > 0
+
+
 def test_regimes_report_tabulates_return_by_wall_clock(tmp_path):
     """``benchmarks/regimes.py report``: per regime, the last evaluation done by each minute mark."""
     for regime, norms in (("8envs_utd0.125", [0.1, 0.3, 0.5]), ("1env_utd1", [0.1, 0.4, 0.2])):

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from typing import TypeGuard
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+from torchrl.modules import MLP
 
 __all__ = ["linear", "sequential"]
 
@@ -35,14 +38,49 @@ def linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
     return (out.unsqueeze(0) + bias).squeeze(0)
 
 
-def sequential(net: nn.Sequential, x: Tensor) -> Tensor:
+def _hooked(module: nn.Module) -> bool:
+    return bool(module._forward_hooks or module._forward_pre_hooks)
+
+
+def _plain_linear(layer: nn.Module) -> TypeGuard[nn.Linear]:
+    """An ``nn.Linear`` whose call is ``nn.Linear.forward`` (parametrized weights allowed)."""
+    return (
+        isinstance(layer, nn.Linear)
+        and type(layer).forward is nn.Linear.forward
+        and not _hooked(layer)
+    )
+
+
+# Containers whose call, on one input, is running their layers in turn.
+_SEQUENTIAL_FORWARDS = (nn.Sequential.forward, MLP.forward)
+
+
+def sequential(net: nn.Module, x: Tensor) -> Tensor:
     """``net(x)`` for a sequential MLP, its ``nn.Linear`` layers through :func:`linear`.
 
     Used by :class:`~torchrl_lapal.Discriminator` and :class:`~torchrl_lapal.ActionCVAE`,
-    so that they run this way inside the compiled SAC step. Eagerly it is ``net(x)``.
+    so that they run this way inside the compiled SAC step. Eagerly, and for any
+    ``net`` whose call does more than run its layers in turn (another ``forward``, a
+    TorchRL ``MLP`` that reshapes its output, hooks on it), it is ``net(x)``; layers
+    other than plain ``nn.Linear`` ones (a subclass with its own ``forward``, hooks)
+    are called as they are.
+
+    Examples:
+        >>> import torch
+        >>> from torch import nn
+        >>> net = nn.Sequential(nn.Linear(3, 8), nn.Tanh(), nn.Linear(8, 2))
+        >>> x = torch.randn(4, 3)
+        >>> torch.allclose(torch.compile(sequential)(net, x), net(x), atol=1e-6)
+        True
     """
-    if not torch.compiler.is_compiling():
+    plain = (
+        isinstance(net, nn.Sequential)
+        and type(net).forward in _SEQUENTIAL_FORWARDS
+        and not getattr(net, "_reshape_out", False)
+        and not _hooked(net)
+    )
+    if not torch.compiler.is_compiling() or not plain:
         return net(x)
-    for layer in net:
-        x = linear(x, layer.weight, layer.bias) if isinstance(layer, nn.Linear) else layer(x)
+    for layer in net.children():
+        x = linear(x, layer.weight, layer.bias) if _plain_linear(layer) else layer(x)
     return x

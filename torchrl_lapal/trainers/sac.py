@@ -64,10 +64,18 @@ class SACUpdater:
         decompose_tanh (bool, optional): inside the compiled step on the CPU, compute
             ``tanh`` (the discriminator's activations, the policy's squashing) as
             ``2 / (1 + exp(-2x)) - 1`` in float32 (Inductor's
-            ``cpp.use_decompose_tanh``) instead of Sleef's vectorised ``tanh``.
-            Faster; its largest absolute deviation from the exact value is
-            1.8e-7, against 6e-8 for Sleef's (measured over [-20, 20]). Ignored
-            when ``compile_mode`` is given, like ``cpp_wrapper``. Defaults to ``True``.
+            ``cpp.use_decompose_tanh``) instead of Sleef's vectorised ``tanh``:
+            1.6-2.1% more updates/s in ``benchmarks/step_ablation.py``, within that
+            benchmark's noise. Its largest absolute deviation from the exact value
+            is 1.8e-7, against 6e-8 for Sleef's (measured over [-20, 20]), but its
+            relative error near 0 is large (a few percent for ``|x| < 1e-3``, and
+            the sign of a tiny result can flip; Inductor leaves it off by default
+            for that reason, pytorch#148241). The step uses ``tanh`` only where
+            absolute error matters (activations, squashing; the log-probability
+            uses ``softplus``), but the option also covers any ``tanh`` in a
+            ``reward_fn`` compiled into the step: pass ``False`` if yours divides
+            by one. Ignored when ``compile_mode`` is given, like ``cpp_wrapper``.
+            Defaults to ``True``.
         reward_fn (callable, optional): ``(observation, action) -> reward`` that
             replaces the batch's ``("next", reward)`` before the losses (for example
             :meth:`~torchrl_lapal.DiscriminatorReward.reward`); evaluated without
