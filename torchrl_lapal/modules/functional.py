@@ -15,6 +15,9 @@ __all__ = ["linear", "sequential"]
 def linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
     """``F.linear``; under ``torch.compile`` a matmul plus a separate bias add.
 
+    ``weight`` is ``[out, in]``, or ``[E, out, in]`` for an ensemble applied to ``x``
+    ``[E, B, in]`` with ``bias`` ``[E, 1, out]`` (eagerly then ``baddbmm``).
+
     Inductor lowers ``F.linear`` on the CPU to ``addmm``, which first copies the
     broadcast bias into the output and then accumulates the product onto it. As a
     separate add the bias fuses into the elementwise kernel that follows (the
@@ -30,7 +33,11 @@ def linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
         True
     """
     if not torch.compiler.is_compiling():
-        return F.linear(x, weight, bias)
+        if weight.dim() == 2:
+            return F.linear(x, weight, bias)
+        if bias is None:  # an ensemble: one weight per leading index
+            return torch.matmul(x, weight.mT)
+        return torch.baddbmm(bias, x, weight.mT)
     out = torch.matmul(x, weight.mT)
     if bias is None:
         return out

@@ -117,12 +117,8 @@ def _ensemble_tail(
     """Critic ensemble from its first layer's observation part ``h0`` ``[E, B, H]`` on; ``[E, B]``."""
     x = h0 + torch.matmul(action, action_weight.transpose(1, 2))
     n = len(params) // 2
-    compiling = torch.compiler.is_compiling()
     for i in range(1, n):
-        weight, bias = params[2 * i].mT, params[2 * i + 1].unsqueeze(1)
-        x = activations[i - 1](x)
-        # as in linear(): compiled, the bias add fuses into the next elementwise kernel
-        x = torch.bmm(x, weight) + bias if compiling else torch.baddbmm(bias, x, weight)
+        x = linear(activations[i - 1](x), params[2 * i], params[2 * i + 1].unsqueeze(1))
     return x.squeeze(-1)
 
 
