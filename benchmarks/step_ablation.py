@@ -31,7 +31,6 @@ median over repeats of its rate divided by ``current``'s in the same repeat; wri
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import platform
 import statistics
@@ -189,10 +188,7 @@ def main(argv=None) -> None:
             )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    with (out / "ablation.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    T.write_csv(out / "ablation.csv", rows)
     lines = [
         "# Compiled LAPAL step: ablation\n",
         f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, {args.threads} torch threads, "

@@ -228,20 +228,19 @@ def test_example_reuses_cached_demos_and_rejects_corrupt_ones(tmp_path):
     assert third.returncode != 0 and "DemonstrationError" in third.stderr
 
 
-def test_throughput_benchmark_writes_its_tables(tmp_path):
-    """``benchmarks/throughput.py --quick``: every section runs and writes its CSV and table."""
-    cmd = [
-        sys.executable,
-        str(ROOT / "benchmarks" / "throughput.py"),
-        "--quick",
-        "--no-compile",
-        "--envs",
-        "HalfCheetah-v5",
-        "--out",
-        str(tmp_path),
-    ]
+def _benchmark(script: str, *args) -> subprocess.CompletedProcess:
+    """Runs ``benchmarks/<script>`` with ``args`` and checks that it succeeded."""
+    cmd = [sys.executable, str(ROOT / "benchmarks" / script), *map(str, args)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
+def test_throughput_benchmark_writes_its_tables(tmp_path):
+    """``benchmarks/throughput.py --quick``: every section runs and writes its CSV and table."""
+    _benchmark(
+        "throughput.py", "--quick", "--no-compile", "--envs", "HalfCheetah-v5", "--out", tmp_path
+    )
     import csv
 
     updates = list(csv.DictReader((tmp_path / "updates.csv").open()))
@@ -577,25 +576,11 @@ def test_diagnose_rejects_runs_it_cannot_read(tmp_path, config, message):
 @pytest.mark.slow
 def test_step_ablation_writes_its_table(tmp_path):
     """``benchmarks/step_ablation.py``: the undone variants build, compile and are timed."""
-    cmd = [
-        sys.executable,
-        str(ROOT / "benchmarks" / "step_ablation.py"),
-        "--envs",
-        "HalfCheetah-v5",
-        "--variants",
-        "current",
-        "all_undone",
-        "--repeats",
-        "2",
-        "--updates",
-        "3",
-        "--stored",
-        "2048",
-        "--out",
-        str(tmp_path),
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    _benchmark(
+        "step_ablation.py",
+        *("--envs", "HalfCheetah-v5", "--variants", "current", "all_undone"),
+        *("--repeats", 2, "--updates", 3, "--stored", 2048, "--out", tmp_path),
+    )
     import csv
 
     rows = list(csv.DictReader((tmp_path / "ablation.csv").open()))
