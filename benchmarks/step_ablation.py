@@ -130,14 +130,7 @@ def build(variant: str, obs_dim: int, act_dim: int, stored: int):
         loss.__class__ = type(f"{variant}_loss", (type(loss),), methods)
     if variant in ("sleef_tanh", "all_undone"):
         updater.decompose_tanh = False
-    frames = [0]
-
-    def run(n: int) -> None:
-        for _ in range(n):
-            frames[0] += T.NUM_ENVS
-            step(frames[0])
-
-    return run
+    return T.on_schedule(step)
 
 
 def main(argv=None) -> None:

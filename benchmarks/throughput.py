@@ -93,6 +93,7 @@ UPDATE_CONFIGS = (
 )
 LATENT_DIM = 4
 NUM_ENVS = 8
+DISC_EVERY_FRAMES = 256  # env frames per discriminator update (the authors' schedule)
 WARM_FRAMES = [1024]  # frames stored before a loop's clock starts (--quick lowers it)
 RUN: dict = {"device": torch.device("cpu"), "compile_mode": None}  # set from the command line
 STORED_KEYS = list(TRANSITION_KEYS)
@@ -146,8 +147,12 @@ def imitation_step(
     buffer_data: TensorDict | None,
     demos_n: int = 4096,
     cpp_wrapper: bool | None = None,
+    compile_discriminator: bool | None = None,
 ) -> tuple[ImitationStep, TensorDictReplayBuffer, Callable]:
-    """The LAPAL/GAIL step exactly as ``examples/lapal_sac.py`` wires it (paper schedule)."""
+    """The LAPAL/GAIL step exactly as ``examples/lapal_sac.py`` wires it (paper schedule).
+
+    ``compile_discriminator`` defaults to ``compile`` (as the example wires it).
+    """
     lapal = algo == "lapal"
     policy_dim = LATENT_DIM if lapal else act_dim
     loss = make_loss(obs_dim, policy_dim, fast=True, cells=cells)
@@ -165,8 +170,10 @@ def imitation_step(
         demos,
         cvae=cvae,
         lr=3e-5,
-        update_every_frames=256,
+        update_every_frames=DISC_EVERY_FRAMES,
         device=device,
+        compile=compile if compile_discriminator is None else compile_discriminator,
+        compile_mode=RUN["compile_mode"],
     )
     sac_step = SACUpdater(
         loss,
@@ -281,14 +288,24 @@ def update_fn(
         buffer_data=data,
         cpp_wrapper=False if name.endswith("_pywrapper") else None,
     )
-    frames = [0]
+    return on_schedule(step)
 
-    def run_imitation(n: int) -> None:
+
+def on_schedule(step: ImitationStep) -> Callable[[int], None]:
+    """A closure running ``n`` calls of ``step``, one per vector step of ``NUM_ENVS`` envs.
+
+    Its frame count starts one vector step short of the first discriminator update,
+    so that any warm-up of a call or more runs (and compiles) a discriminator update
+    too, and then goes on at one per ``DISC_EVERY_FRAMES / NUM_ENVS`` calls.
+    """
+    frames = [DISC_EVERY_FRAMES - NUM_ENVS]
+
+    def run(n: int) -> None:
         for _ in range(n):
-            frames[0] += NUM_ENVS  # one SAC update per vector step of 8 envs
+            frames[0] += NUM_ENVS
             step(frames[0])
 
-    return run_imitation
+    return run
 
 
 def timed_name(config: str, precision: str) -> str:

@@ -96,7 +96,9 @@ class Config:
         "fast", "fast (FastSACLoss, batched critics) or torchrl (torchrl.objectives.SACLoss)"
     )
     compile: str = option(
-        "auto", "compile the whole SAC step: auto (fall back to eager), true, false"
+        "auto",
+        "compile the whole SAC step and the discriminator update: auto (fall back to eager), "
+        "true, false",
     )
     compile_mode: str | None = option(
         None, "torch.compile mode, e.g. reduce-overhead (CUDA graphs on a GPU)"
@@ -311,6 +313,12 @@ def main(cfg: Config) -> dict:
         cfg.latent_dim if cvae is not None else policy_spec.shape[-1],
         spectral_norm=cfg.spectral_norm,
     ).to(cfg.device)
+    compile_flag = compile_flags[str(cfg.compile).lower()] if fast else False
+    # The compiled discriminator update covers neither a gradient penalty nor spectral norm:
+    # with those, compile=true still compiles the SAC step and runs the discriminator eagerly.
+    disc_compile = compile_flag
+    if compile_flag is True and (cfg.gradient_penalty > 0 or cfg.spectral_norm):
+        disc_compile = "auto"
     updater = make_adversarial_updater(
         disc,
         demos,
@@ -327,6 +335,8 @@ def main(cfg: Config) -> dict:
         # Called once per SAC update: enough updates per call to keep up at low UTD.
         max_updates_per_call=max(1, math.ceil(1 / (cfg.utd * cfg.disc_every_frames))),
         device=cfg.device,
+        compile=disc_compile,
+        compile_mode=cfg.compile_mode,
     )
     # Fast path: the current discriminator's reward is computed inside the (compiled) SAC
     # step; the frozen encoder's latent of each transition is computed once, at collection.
@@ -339,7 +349,7 @@ def main(cfg: Config) -> dict:
         sac,
         lr=lr,
         tau=cfg.tau,
-        compile=compile_flags[str(cfg.compile).lower()] if fast else False,
+        compile=compile_flag,
         compile_mode=cfg.compile_mode,
         reward_fn=updater.reward_model.reward if relabel_inside else None,
         reward_keys=("observation", updater.reward_action_key),
@@ -482,6 +492,7 @@ def main(cfg: Config) -> dict:
         f"{cfg.matmul_precision} matmuls",
         "sac_loss": cfg.sac_loss,
         "compiled": sac_step.compiled,
+        "discriminator_compiled": updater.compiled,
         "resumed": ckpt is not None,
     }
     (run / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -3,6 +3,8 @@ objective against a module-level reference, moving-encoder rewards, optimisers a
 
 from __future__ import annotations
 
+import copy
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -24,7 +26,13 @@ MODES = ["gail", "task_agnostic", "task_aware"]
 class Pipeline:
     """Every network of one run, built the way ``examples/lapal_sac.py`` builds them."""
 
-    def __init__(self, mode: str, consistency_weight: float = 1.0, seed: int = 0) -> None:
+    def __init__(
+        self,
+        mode: str,
+        consistency_weight: float = 1.0,
+        seed: int = 0,
+        compile_discriminator: bool = False,
+    ) -> None:
         torch.manual_seed(seed)
         self.mode = mode
         self.cvae = (
@@ -61,6 +69,7 @@ class Pipeline:
             lr=1e-2,
             update_every_frames=1,
             batch_size=B,
+            compile=compile_discriminator,
         )
 
     def groups(self) -> dict[str, list[torch.Tensor]]:
@@ -156,8 +165,8 @@ def test_gradient_routing_per_parameter_group(mode):
     [("gail", False), ("task_agnostic", False), ("task_aware", False), ("task_aware", True)],
 )
 def test_optimiser_steps_move_only_their_groups(mode, compiled):
-    """The same routing through the real updaters (optimiser steps, compiled SAC step included)."""
-    run = Pipeline(mode)
+    """The same routing through the real updaters (optimiser steps, compiled steps included)."""
+    run = Pipeline(mode, compile_discriminator=compiled)
     groups = run.groups()
     before = {k: [p.detach().clone() for p in ps] for k, ps in groups.items()}
 
@@ -339,3 +348,90 @@ def test_separate_optimisers_learning_rates_and_state_round_trip():
                 for key in ("exp_avg", "exp_avg_sq"):
                     assert torch.equal(opt_a.state[pa][key], opt_b.state[pb][key])
     assert fresh_step.num_updates == 3 and fresh.updater.num_updates == 3
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_compiled_discriminator_update_matches_eager(mode):
+    """The compiled update (loss terms, grad_and_value, clipping, Adam) is the eager one's.
+
+    Without the encoder consistency term (it draws noise) both runs see the same
+    batches, so losses, metrics and the moved parameters agree within float tolerance;
+    the gradient clip is made active by a small max_grad_norm.
+    """
+    runs = [Pipeline(mode, consistency_weight=0.0, compile_discriminator=c) for c in (False, True)]
+    assert [r.updater.compiled for r in runs] == [False, True]
+    for run in runs:
+        run.updater.max_grad_norm = 0.05
+    batches = [runs[0].agent_batch() for _ in range(3)]
+    for batch in batches:
+        outs = []
+        for run in runs:
+            torch.manual_seed(0)  # the same expert batch
+            outs.append(run.updater.update(batch.clone()).detach())
+        assert set(outs[0].keys()) == set(outs[1].keys())
+        for key in outs[0]:
+            torch.testing.assert_close(outs[1][key], outs[0][key], rtol=1e-4, atol=1e-5)
+    groups = [run.groups() for run in runs]
+    for name in DISC_REACHES[mode]:
+        for a, b in zip(groups[0][name], groups[1][name], strict=True):
+            torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
+    state = [run.updater.optimizer.state for run in runs]
+    p0, p1 = (run.updater.optimizer.param_groups[0]["params"][0] for run in runs)
+    torch.testing.assert_close(state[1][p1]["exp_avg"], state[0][p0]["exp_avg"])
+    assert int(state[1][p1]["step"]) == int(state[0][p0]["step"]) == 3
+
+
+def test_compiled_discriminator_update_with_consistency_and_resume():
+    """Task-aware with the encoder consistency term, compiled; a resumed updater goes on alike."""
+    run = Pipeline("task_aware", consistency_weight=1.0, compile_discriminator=True)
+    out = run.updater.update(run.agent_batch())
+    assert run.updater.compiled and torch.isfinite(out["loss_encoder_consistency"])
+    assert float(out["encoder_reconstruction_mse"]) > 0
+    saved = run.updater.state_dict(), run.disc.state_dict(), run.cvae.state_dict()
+    batch = run.agent_batch()
+    copies = []
+    for compiled in (False, True):
+        fresh = Pipeline(
+            "task_aware", consistency_weight=0.0, seed=1, compile_discriminator=compiled
+        )
+        # A copy: Optimizer.load_state_dict keeps the very tensors it is given.
+        fresh.updater.load_state_dict(copy.deepcopy(saved[0]))
+        fresh.disc.load_state_dict(saved[1])
+        fresh.cvae.load_state_dict(saved[2])
+        torch.manual_seed(0)
+        fresh.updater.update(batch.clone())
+        copies.append(fresh)
+    for a, b in zip(copies[0].disc.parameters(), copies[1].disc.parameters(), strict=True):
+        torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
+    assert copies[1].updater.num_updates == 2
+
+
+def test_discriminator_compile_options():
+    from torchrl_lapal import DiscriminatorLoss, DiscriminatorReward
+    from torchrl_lapal.trainers import AdversarialRewardUpdater
+
+    run = Pipeline("gail")
+    disc, buffer = run.disc, run.updater.expert_buffer
+
+    def updater(loss, optimizer, compile):
+        return AdversarialRewardUpdater(
+            loss, optimizer, buffer, DiscriminatorReward(disc), compile=compile
+        )
+
+    adam = torch.optim.Adam(disc.parameters())
+    cases = [
+        (DiscriminatorLoss(disc, gradient_penalty=1.0), adam, "gradient penalty"),
+        (DiscriminatorLoss(disc), torch.optim.SGD(disc.parameters(), 0.1), "SGD"),
+        (DiscriminatorLoss(disc), torch.optim.Adam(disc.parameters(), amsgrad=True), "plain"),
+        (DiscriminatorLoss(disc), torch.optim.Adam([torch.zeros(2, requires_grad=True)]), "not"),
+        (DiscriminatorLoss(Discriminator(OBS, ACT, spectral_norm=True)), adam, "parametrized"),
+    ]
+    for loss, optimizer, match in cases:
+        with pytest.raises(ValueError, match=match):
+            updater(loss, optimizer, True)
+        assert not updater(loss, optimizer, "auto").compiled  # "auto" runs those eagerly
+    with pytest.raises(ValueError, match="compile must be"):
+        updater(DiscriminatorLoss(disc), adam, "yes")
+    # "auto" with a gradient penalty still updates (eagerly) and reports the penalty.
+    eager = updater(DiscriminatorLoss(disc, gradient_penalty=1.0), adam, "auto")
+    assert "loss_gradient_penalty" in eager.update(run.agent_batch()).keys()  # noqa: SIM118

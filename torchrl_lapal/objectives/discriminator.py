@@ -142,11 +142,29 @@ class DiscriminatorLoss(LossModule):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         keys = self.tensor_keys
-        obs_e = tensordict.get(keys.expert_observation)
-        obs_a = tensordict.get(keys.agent_observation)
-        env_act_e = tensordict.get(keys.expert_action)
+        out = self.loss_terms(
+            tensordict.get(keys.expert_observation),
+            tensordict.get(keys.expert_action),
+            tensordict.get(keys.agent_observation),
+            tensordict.get(keys.agent_action),
+        )
+        return TensorDict(out, batch_size=[])
+
+    def loss_terms(
+        self,
+        expert_observation: torch.Tensor,
+        expert_action: torch.Tensor,
+        agent_observation: torch.Tensor,
+        agent_action: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:
+        """:meth:`forward` on tensors: the loss terms (``loss_*``) and metrics, by name.
+
+        This is what :class:`~torchrl_lapal.trainers.AdversarialRewardUpdater`'s compiled
+        update differentiates.
+        """
+        obs_e, obs_a, env_act_e = expert_observation, agent_observation, expert_action
         act_e = self.discriminator_input(obs_e, env_act_e)
-        act_a = self.discriminator_input(obs_a, tensordict.get(keys.agent_action))
+        act_a = self.discriminator_input(obs_a, agent_action)
         logits_e = self.discriminator(obs_e, act_e)
         logits_a = self.discriminator(obs_a, act_a)
         loss = F.softplus(-logits_e).mean() + F.softplus(logits_a).mean()
@@ -172,7 +190,7 @@ class DiscriminatorLoss(LossModule):
                 sq_err + self.consistency_beta * kl
             )
             out["encoder_reconstruction_mse"] = sq_err.detach() / target.shape[-1]
-        return TensorDict(out, batch_size=[])
+        return out
 
     def _gradient_penalty(
         self, obs_e: torch.Tensor, act_e: torch.Tensor, obs_a: torch.Tensor, act_a: torch.Tensor

@@ -8,11 +8,14 @@ from typing import TYPE_CHECKING, Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
+from torch import Tensor, nn
+from torch.nn.utils import parametrize
 from torchrl.data import ReplayBuffer
 from torchrl.envs.transforms import Transform
 from torchrl.trainers import TrainerHookBase
 
 from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
+from torchrl_lapal.trainers.compiled import CompiledStep, adam_update_, clip_grad_norm_
 
 if TYPE_CHECKING:
     from torchrl_lapal.trainers.sac import SACUpdater
@@ -20,7 +23,18 @@ if TYPE_CHECKING:
 __all__ = ["AdversarialRewardUpdater", "DiscriminatorHook", "ImitationStep"]
 
 
-class AdversarialRewardUpdater:
+class _LossTerms(nn.Module):
+    """``DiscriminatorLoss.loss_terms`` as a module's forward, for ``torch.func.functional_call``."""
+
+    def __init__(self, loss: DiscriminatorLoss) -> None:
+        super().__init__()
+        self.loss = loss
+
+    def forward(self, *tensors: Tensor) -> dict[str, Tensor]:
+        return self.loss.loss_terms(*tensors)
+
+
+class AdversarialRewardUpdater(CompiledStep):
     """Updates the discriminator on a frame schedule and relabels agent batches.
 
     Call it on every sampled agent batch with the number of env frames collected
@@ -54,6 +68,21 @@ class AdversarialRewardUpdater:
         expert_action_key (NestedKey, optional): Defaults to ``"action"``.
         max_grad_norm (float, optional): gradient-norm clip (authors: 10). Defaults to ``10.0``.
         max_updates_per_call (int, optional): cap on updates per call. Defaults to ``1``.
+        compile (bool or str, optional): run each discriminator update (the loss terms,
+            ``torch.func.grad_and_value``, gradient clipping and Adam) as one
+            ``torch.compile``\\d function, like :class:`~torchrl_lapal.trainers.SACUpdater`'s
+            step. It needs a plain ``torch.optim.Adam`` over parameters of ``loss``, no
+            gradient penalty (its ``autograd.grad`` does not compose with
+            ``torch.func``) and no parametrized layers (spectral norm updates its
+            buffers in place). ``True`` raises if those do not hold, ``"auto"`` then
+            runs eagerly, and also falls back to eager, with a warning, if
+            compilation fails. Defaults to ``False``.
+        compile_mode (str, optional): as for :class:`~torchrl_lapal.trainers.SACUpdater`.
+            Defaults to ``None``.
+        cpp_wrapper (bool, optional): as for :class:`~torchrl_lapal.trainers.SACUpdater`.
+            Defaults to ``None`` (on when the parameters are on the CPU).
+        decompose_tanh (bool, optional): as for :class:`~torchrl_lapal.trainers.SACUpdater`.
+            Defaults to ``True``.
 
     Examples:
         >>> import torch
@@ -89,7 +118,13 @@ class AdversarialRewardUpdater:
         expert_action_key: NestedKey = "action",
         max_grad_norm: float | None = 10.0,
         max_updates_per_call: int = 1,
+        compile: bool | str = False,
+        compile_mode: str | None = None,
+        cpp_wrapper: bool | None = None,
+        decompose_tanh: bool = True,
     ) -> None:
+        if compile not in (True, False, "auto"):
+            raise ValueError(f"compile must be True, False or 'auto', got {compile!r}")
         if update_every_frames < 1:
             raise ValueError(f"update_every_frames must be >= 1, got {update_every_frames}")
         self.loss = loss
@@ -108,6 +143,43 @@ class AdversarialRewardUpdater:
         self.reward_action_key: NestedKey | None = None
         self.encode: Transform | None = None
         self._params = [p for g in optimizer.param_groups for p in g["params"]]
+        self._terms = _LossTerms(loss)
+        names = {id(p): name for name, p in self._terms.named_parameters()}
+        why_not = self._why_not_compiled(names)
+        if compile is True and why_not:
+            raise ValueError(
+                f"compile=True: the discriminator update cannot be compiled: {why_not}"
+            )
+        #: The parameters' names in ``loss`` for ``functional_call``, per optimiser group.
+        self._param_names = (
+            [] if why_not else [[names[id(p)] for p in g["params"]] for g in optimizer.param_groups]
+        )
+        first = next(iter(self._params), None)
+        self._setup_compile(
+            bool(compile) and not why_not,
+            strict=compile is True,
+            compile_mode=compile_mode,
+            cpp_wrapper=cpp_wrapper,
+            decompose_tanh=decompose_tanh,
+            device=None if first is None else first.device,
+        )
+
+    _step_name = "the discriminator update"
+
+    def _why_not_compiled(self, names: dict[int, str]) -> str:
+        """Why the compiled update does not apply (empty when it does)."""
+        opt = self.optimizer
+        if type(opt) is not torch.optim.Adam:
+            return f"it implements torch.optim.Adam only, not {type(opt).__name__}"
+        if any(g["amsgrad"] or g["maximize"] or g["weight_decay"] for g in opt.param_groups):
+            return "it implements plain Adam only (no amsgrad, maximize or weight_decay)"
+        if self.loss.gradient_penalty > 0:
+            return "the gradient penalty's autograd.grad does not compose with torch.func"
+        if any(parametrize.is_parametrized(m) for m in self.loss.modules()):
+            return "parametrized layers (spectral norm) update their buffers in place"
+        if any(id(p) not in names for p in self._params):
+            return "the optimiser holds parameters that are not the loss's"
+        return ""
 
     def update(self, agent_batch: TensorDictBase) -> TensorDictBase:
         """One discriminator step on ``agent_batch`` and a fresh expert batch."""
@@ -121,19 +193,31 @@ class AdversarialRewardUpdater:
             )
         expert = self.expert_buffer.sample()
         n = min(expert.shape[0], agent_batch.shape[0])
-        keys = self.loss.tensor_keys
-        data = TensorDict(
-            {
-                keys.expert_observation: expert.get(self.expert_keys[0])[:n],
-                keys.expert_action: expert.get(self.expert_keys[1])[:n],
-                keys.agent_observation: agent_batch.get(self.agent_keys[0])[:n],
-                keys.agent_action: agent_batch.get(self.agent_keys[1])[:n],
-            },
-            batch_size=[n],
+        tensors = (
+            expert.get(self.expert_keys[0])[:n],
+            expert.get(self.expert_keys[1])[:n],
+            agent_batch.get(self.agent_keys[0])[:n],
+            agent_batch.get(self.agent_keys[1])[:n],
         )
         self.loss.discriminator.train()
         if self.loss.train_encoder and self.loss.action_encoder is not None:
             self.loss.action_encoder.train()
+        out = None
+        if self.compiled:
+            metrics = self._run_compiled((*self._adam_lists(), tensors))
+            if metrics is not None:  # else compiling failed: eager from now on
+                out = TensorDict(metrics, batch_size=[])
+        if out is None:
+            out = self._eager_update(tensors)
+        self.num_updates += 1
+        self.last_metrics = out.detach()
+        return out
+
+    def _eager_update(self, tensors: tuple[Tensor, ...]) -> TensorDictBase:
+        keys = self.loss.tensor_keys
+        names = [keys.expert_observation, keys.expert_action, keys.agent_observation]
+        names.append(keys.agent_action)
+        data = TensorDict(dict(zip(names, tensors, strict=True)), batch_size=[tensors[0].shape[0]])
         out = self.loss(data)
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
         self.optimizer.zero_grad(set_to_none=True)
@@ -141,9 +225,31 @@ class AdversarialRewardUpdater:
         if self.max_grad_norm is not None:
             torch.nn.utils.clip_grad_norm_(self._params, self.max_grad_norm)
         self.optimizer.step()
-        self.num_updates += 1
-        self.last_metrics = out.detach()
         return out
+
+    def _functional_step(
+        self,
+        params: list[list[Tensor]],
+        exp_avg: list[list[Tensor]],
+        exp_avg_sq: list[list[Tensor]],
+        steps: list[list[Tensor]],
+        hyper: list[tuple[float, float, float, float]],
+        tensors: tuple[Tensor, ...],
+    ) -> dict[str, Tensor]:
+        names = self._param_names
+
+        def objective(flat: list[list[Tensor]]):
+            mapping = {n: p for ns, ps in zip(names, flat) for n, p in zip(ns, ps)}
+            out = torch.func.functional_call(self._terms, mapping, tensors, strict=False)
+            total = sum(v for k, v in out.items() if k.startswith("loss_"))
+            return total, {k: v.detach() for k, v in out.items()}
+
+        grads, (_, metrics) = torch.func.grad_and_value(objective, has_aux=True)(params)
+        with torch.no_grad():
+            if self.max_grad_norm is not None:
+                clip_grad_norm_([g for gs in grads for g in gs], self.max_grad_norm)
+            adam_update_(params, grads, exp_avg, exp_avg_sq, steps, hyper)
+        return metrics
 
     def maybe_update(self, agent_batch: TensorDictBase, frames: int) -> int:
         """Runs the discriminator updates due at ``frames`` (capped); returns how many ran."""
@@ -167,6 +273,7 @@ class AdversarialRewardUpdater:
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.optimizer.load_state_dict(state_dict["optimizer"])
         self.num_updates = int(state_dict["num_updates"])
+        self._reset_adam_lists()
 
 
 class DiscriminatorHook(TrainerHookBase):

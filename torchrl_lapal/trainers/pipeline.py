@@ -292,6 +292,8 @@ def make_adversarial_updater(
     gradient_penalty: float = 0.0,
     max_updates_per_call: int = 1,
     device: str | torch.device = "cpu",
+    compile: bool | str = False,
+    compile_mode: str | None = None,
 ) -> AdversarialRewardUpdater:
     """Wires the discriminator side of LAPAL (``cvae`` given) or GAIL (``cvae=None``).
 
@@ -324,6 +326,10 @@ def make_adversarial_updater(
     task-agnostic LAPAL, ``("next", "env_action")`` for task-aware LAPAL, ``"action"``
     for GAIL) and ``encode`` (the ``LatentActionTransform`` writing
     ``"latent_action"`` in task-agnostic mode, else ``None``).
+
+    ``compile`` and ``compile_mode`` are :class:`AdversarialRewardUpdater`'s: ``True`` or
+    ``"auto"`` runs each discriminator update as one compiled function (``"auto"``
+    eagerly with a gradient penalty or spectral norm, which it does not cover).
     """
     check_mode(mode)
     train_encoder = cvae is not None and mode == "task_aware"
@@ -372,6 +378,8 @@ def make_adversarial_updater(
         update_every_frames=update_every_frames,
         agent_action_key=reward_action_key,
         max_updates_per_call=max_updates_per_call,
+        compile=compile,
+        compile_mode=compile_mode,
     )
     updater.reward_model = reward_model
     updater.reward_action_key = reward_action_key

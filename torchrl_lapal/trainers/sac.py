@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import types
-import warnings
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -14,13 +12,14 @@ from torch import Tensor
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from torchrl_lapal.objectives.sac import FastSACLoss
+from torchrl_lapal.trainers.compiled import CompiledStep, adam_update_
 
 __all__ = ["SACUpdater"]
 
 RewardFn = Callable[[Tensor, Tensor], Tensor]
 
 
-class SACUpdater:
+class SACUpdater(CompiledStep):
     """Actor, critic and temperature step on one batch, then the target soft update.
 
     Works with TorchRL's :class:`~torchrl.objectives.SACLoss` (eager, the reference
@@ -100,6 +99,8 @@ class SACUpdater:
         ['loss_actor', 'loss_alpha', 'loss_qvalue']
     """
 
+    _step_name = "SAC"
+
     def __init__(
         self,
         loss: SACLoss,
@@ -132,19 +133,17 @@ class SACUpdater:
         self.target_updater = SoftUpdate(loss, tau=tau)
         loss.load_state_dict(targets, strict=False)
         self.num_updates = 0
-        self.compiled = bool(compile) and fast
-        self._strict_compile = compile is True
-        self._compile_mode = compile_mode
-        if cpp_wrapper is None:
-            first = next(iter(loss.parameters()), None)
-            cpp_wrapper = first is None or first.device.type == "cpu"
-        self.cpp_wrapper = bool(cpp_wrapper) and compile_mode is None
-        self.decompose_tanh = decompose_tanh
-        self._compiled_step: Any = None
-        self._state_lists: tuple | None = None
+        first = next(iter(loss.parameters()), None)
+        self._setup_compile(
+            bool(compile) and fast,
+            strict=compile is True,
+            compile_mode=compile_mode,
+            cpp_wrapper=cpp_wrapper,
+            decompose_tanh=decompose_tanh,
+            device=None if first is None else first.device,
+        )
         if self.compiled:
             self._gamma = loss.discount()
-            self._init_adam_state()
 
     @staticmethod
     def _param_groups(loss: SACLoss, lr: float | Mapping[str, float]) -> list[dict]:
@@ -185,20 +184,6 @@ class SACUpdater:
         return losses.detach()
 
     # ---- compiled path ------------------------------------------------------------------------
-    def _init_adam_state(self) -> None:
-        """Creates ``torch.optim.Adam``'s per-parameter state eagerly (it is lazy otherwise)."""
-        for group in self.optimizer.param_groups:
-            if group["amsgrad"] or group["maximize"] or group["weight_decay"]:
-                raise ValueError("the compiled step implements plain Adam only")
-            for p in group["params"]:
-                state = self.optimizer.state[p]
-                if state:  # the compiled update keeps the step count beside its parameter
-                    state["step"] = state["step"].to(p.device)
-                else:
-                    state["step"] = torch.tensor(0.0, device=p.device)
-                    state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-                    state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-
     def _functional_step(
         self,
         params: list[list[Tensor]],
@@ -234,17 +219,7 @@ class SACUpdater:
             dict(zip(names, params, strict=True))
         )
         with torch.no_grad():
-            for name, ps, ms, vs, ss, (lr, beta1, beta2, eps) in zip(
-                names, params, exp_avg, exp_avg_sq, steps, hyper, strict=True
-            ):
-                for p, g, m, v, s in zip(ps, grads[name], ms, vs, ss, strict=True):
-                    # torch.optim.Adam's single-tensor update, term for term
-                    s.add_(1)
-                    m.lerp_(g, 1 - beta1)
-                    v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
-                    bias1 = 1 - beta1**s
-                    bias2_sqrt = (1 - beta2**s).sqrt()
-                    p.sub_(m / (v.sqrt() / bias2_sqrt).add_(eps) * (lr / bias1))
+            adam_update_(params, [grads[n] for n in names], exp_avg, exp_avg_sq, steps, hyper)
             critic = params[names.index("critic")]
             torch._foreach_lerp_(targets, critic, self.tau)
         return metrics
@@ -252,19 +227,7 @@ class SACUpdater:
     def _compiled(self, batch: TensorDictBase) -> TensorDictBase:
         loss = self.loss
         assert isinstance(loss, FastSACLoss)
-        groups = self.optimizer.param_groups
-        state = self.optimizer.state
-        if self._state_lists is None or self._state_lists[0] is not state:
-            # Rebuilt only when the optimiser's state is replaced (load_state_dict).
-            self._state_lists = (
-                state,
-                [list(g["params"]) for g in groups],
-                [[state[p]["exp_avg"] for p in g["params"]] for g in groups],
-                [[state[p]["exp_avg_sq"] for p in g["params"]] for g in groups],
-                [[state[p]["step"] for p in g["params"]] for g in groups],
-            )
-        _, params, exp_avg, exp_avg_sq, steps = self._state_lists
-        hyper = [(g["lr"], *g["betas"], g["eps"]) for g in groups]  # read each step: lr may change
+        params, exp_avg, exp_avg_sq, steps, hyper = self._adam_lists()
         tensors = loss.batch_tensors(batch)
         reward_inputs = None
         if self.reward_fn is not None:
@@ -282,60 +245,11 @@ class SACUpdater:
             next_noise,
             noise,
         )
-        if self._compiled_step is None:
-            self._compiled_step = self._compile()
-        try:
-            try:
-                metrics = self._compiled_step(*args)
-            except Exception as err:
-                if not self.cpp_wrapper or self.num_updates > 0:
-                    raise
-                # Compile once more with the Python wrapper; an error that is not the C++
-                # wrapper's (a bad batch, a failing reward_fn) fails there too and is raised.
-                self.cpp_wrapper = False
-                self._compiled_step = self._compile()
-                metrics = self._compiled_step(*args)
-                warnings.warn(
-                    f"torch.compile with the C++ wrapper failed ({type(err).__name__}: {err}); "
-                    "the step runs compiled with the Python wrapper",
-                    stacklevel=3,
-                )
-        except Exception as err:  # any compiler failure falls back to eager
-            if self._strict_compile or self.num_updates > 0:
-                raise
-            warnings.warn(
-                f"torch.compile failed ({type(err).__name__}: {err}); running SAC eagerly",
-                stacklevel=3,
-            )
-            self.compiled = False
+        metrics = self._run_compiled(args)
+        if metrics is None:  # compiling failed: eager from now on
             return self._eager_step(batch)
         names = loss.output_names
         return TensorDict(dict(zip(names, metrics.unbind(0), strict=True)), batch_size=[])
-
-    def _own_step(self) -> Callable:
-        """``self._functional_step`` on a copy of its code object.
-
-        Dynamo keeps its compiled graphs per code object, at most
-        ``torch._dynamo.config.recompile_limit`` (8) of them: every updater would share
-        ``_functional_step``'s code, so from the ninth compiled updater in a process on,
-        a step would silently run eagerly. A code object of its own gives each updater
-        its own cache.
-        """
-        fn = type(self)._functional_step
-        code = fn.__code__.replace()
-        own = types.FunctionType(code, fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__)
-        own.__kwdefaults__ = fn.__kwdefaults__
-        return types.MethodType(own, self)
-
-    def _compile(self) -> Callable:
-        step = self._own_step()
-        if self._compile_mode is not None:  # torch.compile takes a mode or options, not both
-            return torch.compile(step, mode=self._compile_mode)
-        options: dict[str, Any] = {
-            "cpp_wrapper": self.cpp_wrapper,
-            "cpp.use_decompose_tanh": self.decompose_tanh,
-        }
-        return torch.compile(step, options=options)
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
         out = self._compiled(batch) if self.compiled else self._eager_step(batch)
@@ -349,6 +263,4 @@ class SACUpdater:
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.optimizer.load_state_dict(state_dict["optimizer"])
         self.num_updates = int(state_dict["num_updates"])
-        self._state_lists = None
-        if self.compiled:
-            self._init_adam_state()
+        self._reset_adam_lists()

@@ -1,0 +1,188 @@
+"""What the compiled optimisation steps share: in-graph Adam, per-updater compile, eager fallback.
+
+:class:`~torchrl_lapal.trainers.SACUpdater` and
+:class:`~torchrl_lapal.trainers.AdversarialRewardUpdater` each run one optimisation
+step (losses, ``torch.func.grad_and_value``, Adam, ...) as one ``torch.compile``\\d
+function, their ``_functional_step``. Adam's state stays in a regular
+``torch.optim.Adam``, so checkpoints are the same compiled or eager.
+"""
+
+from __future__ import annotations
+
+import types
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import torch
+from torch import Tensor
+
+__all__ = ["CompiledStep", "adam_update_", "clip_grad_norm_"]
+
+
+def adam_update_(
+    params: Sequence[Sequence[Tensor]],
+    grads: Sequence[Sequence[Tensor]],
+    exp_avg: Sequence[Sequence[Tensor]],
+    exp_avg_sq: Sequence[Sequence[Tensor]],
+    steps: Sequence[Sequence[Tensor]],
+    hyper: Sequence[tuple[float, float, float, float]],
+) -> None:
+    """``torch.optim.Adam``'s single-tensor update, term for term, per parameter group.
+
+    Lists are per group (``hyper`` holds each group's ``(lr, beta1, beta2, eps)``);
+    runs under ``torch.no_grad`` inside a compiled step.
+    """
+    for ps, gs, ms, vs, ss, (lr, beta1, beta2, eps) in zip(
+        params, grads, exp_avg, exp_avg_sq, steps, hyper, strict=True
+    ):
+        for p, g, m, v, s in zip(ps, gs, ms, vs, ss, strict=True):
+            s.add_(1)
+            m.lerp_(g, 1 - beta1)
+            v.mul_(beta2).addcmul_(g, g, value=1 - beta2)
+            bias1 = 1 - beta1**s
+            bias2_sqrt = (1 - beta2**s).sqrt()
+            p.sub_(m / (v.sqrt() / bias2_sqrt).add_(eps) * (lr / bias1))
+
+
+def clip_grad_norm_(grads: Sequence[Tensor], max_norm: float) -> Tensor:
+    """``torch.nn.utils.clip_grad_norm_`` on gradient tensors (2-norm); returns the total norm."""
+    total = torch.linalg.vector_norm(torch.stack([torch.linalg.vector_norm(g) for g in grads]))
+    coef = torch.clamp(max_norm / (total + 1e-6), max=1.0)
+    torch._foreach_mul_(list(grads), coef)
+    return total
+
+
+class CompiledStep:
+    """Mixin: compiles ``self._functional_step`` and runs it, with Adam on :attr:`optimizer`.
+
+    A subclass calls :meth:`_setup_compile` in its ``__init__``, builds the step's
+    arguments with :meth:`_adam_lists` and runs it with :meth:`_run_compiled`, which
+    returns ``None`` once it fell back to eager.
+    """
+
+    optimizer: torch.optim.Optimizer
+    num_updates: int
+    #: What the warnings call the step ("SAC", "the discriminator update").
+    _step_name = "the step"
+
+    def _setup_compile(
+        self,
+        compile: bool,
+        *,
+        strict: bool,
+        compile_mode: str | None,
+        cpp_wrapper: bool | None,
+        decompose_tanh: bool,
+        device: torch.device | None,
+    ) -> None:
+        self.compiled = compile
+        self._strict_compile = strict
+        self._compile_mode = compile_mode
+        if cpp_wrapper is None:
+            cpp_wrapper = device is None or device.type == "cpu"
+        self.cpp_wrapper = bool(cpp_wrapper) and compile_mode is None
+        self.decompose_tanh = decompose_tanh
+        self._compiled_step: Any = None
+        self._state_lists: tuple | None = None
+        if compile:
+            self._init_adam_state()
+
+    def _init_adam_state(self) -> None:
+        """Creates ``torch.optim.Adam``'s per-parameter state eagerly (it is lazy otherwise)."""
+        for group in self.optimizer.param_groups:
+            if group["amsgrad"] or group["maximize"] or group["weight_decay"]:
+                raise ValueError("the compiled step implements plain Adam only")
+            for p in group["params"]:
+                state = self.optimizer.state[p]
+                if state:  # the compiled update keeps the step count beside its parameter
+                    state["step"] = state["step"].to(p.device)
+                else:
+                    state["step"] = torch.tensor(0.0, device=p.device)
+                    state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+                    state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+
+    def _adam_lists(self) -> tuple[list, list, list, list, list]:
+        """Per-group lists of parameters, Adam moments and step counts, and each group's hyper."""
+        groups = self.optimizer.param_groups
+        state = self.optimizer.state
+        if self._state_lists is None or self._state_lists[0] is not state:
+            # Rebuilt only when the optimiser's state is replaced (load_state_dict).
+            self._state_lists = (
+                state,
+                [list(g["params"]) for g in groups],
+                [[state[p]["exp_avg"] for p in g["params"]] for g in groups],
+                [[state[p]["exp_avg_sq"] for p in g["params"]] for g in groups],
+                [[state[p]["step"] for p in g["params"]] for g in groups],
+            )
+        _, params, exp_avg, exp_avg_sq, steps = self._state_lists
+        hyper = [(g["lr"], *g["betas"], g["eps"]) for g in groups]  # read each step: lr may change
+        return params, exp_avg, exp_avg_sq, steps, hyper
+
+    def _reset_adam_lists(self) -> None:
+        self._state_lists = None
+        if self.compiled:
+            self._init_adam_state()
+
+    def _own_step(self) -> Callable:
+        """``self._functional_step`` on a copy of its code object.
+
+        Dynamo keeps its compiled graphs per code object, at most
+        ``torch._dynamo.config.recompile_limit`` (8) of them: every updater would share
+        ``_functional_step``'s code, so from the ninth compiled updater in a process on,
+        a step would silently run eagerly. A code object of its own gives each updater
+        its own cache.
+        """
+        fn = type(self)._functional_step  # type: ignore[attr-defined]
+        code = fn.__code__.replace()
+        own = types.FunctionType(code, fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__)
+        own.__kwdefaults__ = fn.__kwdefaults__
+        return types.MethodType(own, self)
+
+    def _compile(self) -> Callable:
+        step = self._own_step()
+        if self._compile_mode is not None:  # torch.compile takes a mode or options, not both
+            return torch.compile(step, mode=self._compile_mode)
+        options: dict[str, Any] = {
+            "cpp_wrapper": self.cpp_wrapper,
+            "cpp.use_decompose_tanh": self.decompose_tanh,
+        }
+        return torch.compile(step, options=options)
+
+    def _run_compiled(self, args: tuple) -> Any:
+        """The compiled step on ``args``; ``None`` when compiling failed and the step is now eager.
+
+        A failure of the first call with the C++ wrapper compiles once more with the
+        Python one; a failure of that (or of any later call) is raised with
+        ``compile=True`` or after the first update, and otherwise turns the
+        updater eager with a warning.
+        """
+        if self._compiled_step is None:
+            self._compiled_step = self._compile()
+        try:
+            try:
+                return self._compiled_step(*args)
+            except Exception as err:
+                if not self.cpp_wrapper or self.num_updates > 0:
+                    raise
+                # Compile once more with the Python wrapper; an error that is not the C++
+                # wrapper's (a bad batch, a failing reward_fn) fails there too and is raised.
+                self.cpp_wrapper = False
+                self._compiled_step = self._compile()
+                out = self._compiled_step(*args)
+                warnings.warn(
+                    f"torch.compile with the C++ wrapper failed ({type(err).__name__}: {err}); "
+                    f"{self._step_name} runs compiled with the Python wrapper",
+                    stacklevel=4,
+                )
+                return out
+        except Exception as err:  # any compiler failure falls back to eager
+            if self._strict_compile or self.num_updates > 0:
+                raise
+            warnings.warn(
+                f"torch.compile failed ({type(err).__name__}: {err}); "
+                f"running {self._step_name} eagerly",
+                stacklevel=4,
+            )
+            self.compiled = False
+            return None
