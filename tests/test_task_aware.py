@@ -369,7 +369,7 @@ def test_compiled_discriminator_update_matches_eager(mode):
             torch.manual_seed(0)  # the same expert batch
             outs.append(run.updater.update(batch.clone()).detach())
         assert set(outs[0].keys()) == set(outs[1].keys())
-        for key in outs[0]:
+        for key in outs[0].keys():  # noqa: SIM118 (iterating a TensorDict walks its batch)
             torch.testing.assert_close(outs[1][key], outs[0][key], rtol=1e-4, atol=1e-5)
     groups = [run.groups() for run in runs]
     for name in DISC_REACHES[mode]:
