@@ -10,7 +10,8 @@ times in one process, each with one choice undone, and times them in turn (round
 robin, ``--repeats`` x ``--updates`` updates each). Variants:
 
 - ``current``: the step as the library runs it;
-- ``sleef_tanh``: ``SACUpdater(decompose_tanh=False)`` (Sleef's vectorised ``tanh``);
+- ``sleef_tanh``: ``decompose_tanh=False`` (Sleef's vectorised ``tanh``) for the SAC step
+  and the discriminator update;
 - ``addmm_bias``: the bias inside the GEMMs (``F.linear`` / ``baddbmm``) in the SAC
   networks and the discriminator, as before ``torchrl_lapal.modules.functional.linear``:
   Inductor then emits ``addmm``, which copies the broadcast bias into each output first;
@@ -19,7 +20,8 @@ robin, ``--repeats`` x ``--updates`` updates each). Variants:
   rows) / always as ``W @ obs^T`` (the hidden activations come out transposed);
   ``current`` picks the second when the observation has more features than the batch
   has rows (Humanoid), the first otherwise;
-- ``all_undone``: the three together, the compiled step as of commit ``b6f2f86``.
+- ``all_undone``: the three together, the compiled SAC step as of commit ``b6f2f86``
+  (the discriminator update, compiled since session 9, stays compiled).
 
 The undone variants swap the earlier formulation in on their own loss/discriminator
 instance only (subclasses whose methods see the earlier helper functions), so every
@@ -130,6 +132,7 @@ def build(variant: str, obs_dim: int, act_dim: int, stored: int):
         loss.__class__ = type(f"{variant}_loss", (type(loss),), methods)
     if variant in ("sleef_tanh", "all_undone"):
         updater.decompose_tanh = False
+        step.adversarial.decompose_tanh = False
     return T.on_schedule(step)
 
 

@@ -20,11 +20,14 @@ and summarised in ``table.md``:
   - ``lapal``: the task-agnostic LAPAL step of ``examples/lapal_sac.py``: direct storage
     sampling, discriminator reward of the cached latent computed inside the compiled SAC
     step, and discriminator updates at the paper's schedule (one per 256 env frames,
-    with 8 envs and one SAC update per vector step: one per 32 SAC updates);
-  - ``lapal_eager``: the same, eager (what runs where ``torch.compile`` is unavailable);
+    with 8 envs and one SAC update per vector step: one per 32 SAC updates), each one
+    compiled function too (``AdversarialRewardUpdater(compile=True)``);
+  - ``lapal_eager``: the same, eager, discriminator updates included (what runs where
+    ``torch.compile`` is unavailable);
   - ``lapal_pywrapper``: the same, compiled with Inductor's Python wrapper instead of
-    the C++ one (``SACUpdater(cpp_wrapper=False)``, the compiled path before the C++
-    wrapper became the CPU default);
+    the C++ one (``cpp_wrapper=False`` for the SAC step and, since session 9, the
+    discriminator update; the compiled path before the C++ wrapper became the CPU
+    default);
   - ``gail``: the same GAIL step (critic and discriminator on the env action);
   - ``sb3``: Stable-Baselines3 ``SAC.train`` on its own replay buffer (if installed:
     ``pip install -e ".[bench]"``).
@@ -174,6 +177,7 @@ def imitation_step(
         device=device,
         compile=compile if compile_discriminator is None else compile_discriminator,
         compile_mode=RUN["compile_mode"],
+        cpp_wrapper=cpp_wrapper,
     )
     sac_step = SACUpdater(
         loss,

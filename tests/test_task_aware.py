@@ -10,7 +10,13 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
 
-from torchrl_lapal import ActionCVAE, Discriminator, TaskAwareSACLoss, logits_to_reward
+from torchrl_lapal import (
+    ActionCVAE,
+    Discriminator,
+    DiscriminatorLoss,
+    TaskAwareSACLoss,
+    logits_to_reward,
+)
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.trainers import (
     ImitationStep,
@@ -350,43 +356,73 @@ def test_separate_optimisers_learning_rates_and_state_round_trip():
     assert fresh_step.num_updates == 3 and fresh.updater.num_updates == 3
 
 
+def _assert_same_updaters(runs, names) -> None:
+    """The two runs' parameters of the groups ``names`` and all their Adam state agree."""
+    groups = [run.groups() for run in runs]
+    for name in names:
+        for a, b in zip(groups[0][name], groups[1][name], strict=True):
+            torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
+    opts = [run.updater.optimizer for run in runs]
+    for g0, g1 in zip(opts[0].param_groups, opts[1].param_groups, strict=True):
+        for p0, p1 in zip(g0["params"], g1["params"], strict=True):
+            s0, s1 = opts[0].state[p0], opts[1].state[p1]
+            assert float(s0["step"]) == float(s1["step"])
+            for key in ("exp_avg", "exp_avg_sq"):
+                torch.testing.assert_close(s1[key], s0[key], rtol=1e-4, atol=1e-7)
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_compiled_discriminator_update_matches_eager(mode):
     """The compiled update (loss terms, grad_and_value, clipping, Adam) is the eager one's.
 
     Without the encoder consistency term (it draws noise) both runs see the same
-    batches, so losses, metrics and the moved parameters agree within float tolerance;
-    the gradient clip is made active by a small max_grad_norm.
+    batches, so losses, metrics, the moved parameters and every Adam moment agree
+    within float tolerance; a small max_grad_norm makes the gradient clip active
+    (checked on the eager run's gradients).
     """
     runs = [Pipeline(mode, consistency_weight=0.0, compile_discriminator=c) for c in (False, True)]
     assert [r.updater.compiled for r in runs] == [False, True]
     for run in runs:
         run.updater.max_grad_norm = 0.05
-    batches = [runs[0].agent_batch() for _ in range(3)]
-    for batch in batches:
+    for _ in range(3):
+        batch = runs[0].agent_batch()
         outs = []
         for run in runs:
             torch.manual_seed(0)  # the same expert batch
             outs.append(run.updater.update(batch.clone()).detach())
+        grads = [p.grad for p in runs[0].updater._params if p.grad is not None]
+        # Clipped in place to the bound: the clip acted (an unclipped norm would be below it).
+        assert float(torch.stack([g.norm() for g in grads]).norm()) == pytest.approx(0.05, 1e-4)
         assert set(outs[0].keys()) == set(outs[1].keys())
         for key in outs[0].keys():  # noqa: SIM118 (iterating a TensorDict walks its batch)
             torch.testing.assert_close(outs[1][key], outs[0][key], rtol=1e-4, atol=1e-5)
-    groups = [run.groups() for run in runs]
-    for name in DISC_REACHES[mode]:
-        for a, b in zip(groups[0][name], groups[1][name], strict=True):
-            torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
-    state = [run.updater.optimizer.state for run in runs]
-    p0, p1 = (run.updater.optimizer.param_groups[0]["params"][0] for run in runs)
-    torch.testing.assert_close(state[1][p1]["exp_avg"], state[0][p0]["exp_avg"])
-    assert int(state[1][p1]["step"]) == int(state[0][p0]["step"]) == 3
+    _assert_same_updaters(runs, DISC_REACHES[mode])
+    assert float(runs[1].updater.optimizer.state[runs[1].updater._params[0]]["step"]) == 3
 
 
-def test_compiled_discriminator_update_with_consistency_and_resume():
-    """Task-aware with the encoder consistency term, compiled; a resumed updater goes on alike."""
-    run = Pipeline("task_aware", consistency_weight=1.0, compile_discriminator=True)
-    out = run.updater.update(run.agent_batch())
-    assert run.updater.compiled and torch.isfinite(out["loss_encoder_consistency"])
-    assert float(out["encoder_reconstruction_mse"]) > 0
+def test_compiled_discriminator_update_with_consistency_matches_eager():
+    """Task-aware with the encoder consistency term: the same noise (Inductor's
+    ``fallback_random``) gives the eager update's terms, encoder and discriminator."""
+    runs = [Pipeline("task_aware", consistency_weight=1.0, compile_discriminator=c) for c in (0, 1)]
+    batch = runs[0].agent_batch()
+    outs = []
+    with torch._inductor.config.patch(fallback_random=True):
+        for run in runs:
+            for _ in range(2):
+                torch.manual_seed(1)
+                out = run.updater.update(batch.clone()).detach()
+            outs.append(out)
+    assert runs[1].updater.compiled and float(outs[0]["loss_encoder_consistency"]) > 0
+    for key in ("loss_encoder_consistency", "encoder_reconstruction_mse", "loss_discriminator"):
+        torch.testing.assert_close(outs[1][key], outs[0][key], rtol=1e-4, atol=1e-6)
+    _assert_same_updaters(runs, DISC_REACHES["task_aware"])
+
+
+def test_compiled_discriminator_update_resumes_an_eager_checkpoint():
+    """A compiled updater that already ran loads an eager run's state and goes on as eager does."""
+    run = Pipeline("task_aware", consistency_weight=0.0)
+    for _ in range(2):
+        run.updater.update(run.agent_batch())
     saved = run.updater.state_dict(), run.disc.state_dict(), run.cvae.state_dict()
     batch = run.agent_batch()
     copies = []
@@ -394,6 +430,7 @@ def test_compiled_discriminator_update_with_consistency_and_resume():
         fresh = Pipeline(
             "task_aware", consistency_weight=0.0, seed=1, compile_discriminator=compiled
         )
+        fresh.updater.update(fresh.agent_batch())  # builds (and compiles) before the load
         # A copy: Optimizer.load_state_dict keeps the very tensors it is given.
         fresh.updater.load_state_dict(copy.deepcopy(saved[0]))
         fresh.disc.load_state_dict(saved[1])
@@ -401,13 +438,44 @@ def test_compiled_discriminator_update_with_consistency_and_resume():
         torch.manual_seed(0)
         fresh.updater.update(batch.clone())
         copies.append(fresh)
-    for a, b in zip(copies[0].disc.parameters(), copies[1].disc.parameters(), strict=True):
-        torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-5)
-    assert copies[1].updater.num_updates == 2
+    assert copies[1].updater.compiled and copies[1].updater.num_updates == 3
+    _assert_same_updaters(copies, DISC_REACHES["task_aware"])
+
+
+class _OwnForwardLoss(DiscriminatorLoss):
+    def forward(self, tensordict):
+        return super().forward(tensordict)
+
+
+def test_discriminator_compile_failure_falls_back_to_eager_also_when_resumed(monkeypatch):
+    """A compiler failure under compile="auto" warns and runs eagerly, in a fresh and a resumed run."""
+    from torchrl_lapal.trainers import compiled as compiled_module
+
+    def broken_compile(fn, **kwargs):
+        def fail(*args):
+            raise RuntimeError("no C++ compiler here")
+
+        return fail
+
+    monkeypatch.setattr(compiled_module.torch, "compile", broken_compile)
+    for resumed in (False, True):
+        run = Pipeline("gail")
+        updater = make_adversarial_updater(
+            run.disc, run.demos, lr=1e-2, batch_size=B, compile="auto"
+        )
+        if resumed:
+            updater.load_state_dict({**updater.state_dict(), "num_updates": 5})
+        with pytest.warns(UserWarning, match="running the discriminator update eagerly"):
+            out = updater.update(run.agent_batch())
+        assert not updater.compiled and torch.isfinite(out["loss_discriminator"])
+        assert updater.num_updates == 6 if resumed else 1
+    strict = make_adversarial_updater(run.disc, run.demos, batch_size=B, compile=True)
+    with pytest.raises(RuntimeError, match="no C"):
+        strict.update(run.agent_batch())
 
 
 def test_discriminator_compile_options():
-    from torchrl_lapal import DiscriminatorLoss, DiscriminatorReward
+    from torchrl_lapal import DiscriminatorReward
     from torchrl_lapal.trainers import AdversarialRewardUpdater
 
     run = Pipeline("gail")
@@ -419,12 +487,20 @@ def test_discriminator_compile_options():
         )
 
     adam = torch.optim.Adam(disc.parameters())
+    hooked = Discriminator(OBS, ACT, num_cells=(8,))
+    hooked.net[0].register_forward_pre_hook(lambda module, args: None)
     cases = [
         (DiscriminatorLoss(disc, gradient_penalty=1.0), adam, "gradient penalty"),
         (DiscriminatorLoss(disc), torch.optim.SGD(disc.parameters(), 0.1), "SGD"),
         (DiscriminatorLoss(disc), torch.optim.Adam(disc.parameters(), amsgrad=True), "plain"),
-        (DiscriminatorLoss(disc), torch.optim.Adam([torch.zeros(2, requires_grad=True)]), "not"),
+        (
+            DiscriminatorLoss(disc),
+            torch.optim.Adam([torch.zeros(2, requires_grad=True)]),
+            "not the loss's",
+        ),
         (DiscriminatorLoss(Discriminator(OBS, ACT, spectral_norm=True)), adam, "parametrized"),
+        (_OwnForwardLoss(disc), adam, "overrides forward"),
+        (DiscriminatorLoss(hooked), torch.optim.Adam(hooked.parameters()), "hooks"),
     ]
     for loss, optimizer, match in cases:
         with pytest.raises(ValueError, match=match):

@@ -74,9 +74,18 @@ class AdversarialRewardUpdater(CompiledStep):
             step. It needs a plain ``torch.optim.Adam`` over parameters of ``loss``, no
             gradient penalty (its ``autograd.grad`` does not compose with
             ``torch.func``) and no parametrized layers (spectral norm updates its
-            buffers in place). ``True`` raises if those do not hold, ``"auto"`` then
-            runs eagerly, and also falls back to eager, with a warning, if
-            compilation fails. Defaults to ``False``.
+            buffers in place; likewise forward hooks and batch norm), and a loss whose
+            ``forward`` is :class:`DiscriminatorLoss`'s (it differentiates
+            :meth:`DiscriminatorLoss.loss_terms`). ``True`` raises if those do not
+            hold, ``"auto"`` then runs eagerly, and also falls back to eager, with a
+            warning, if compilation fails. The compiled update applies Adam's rule to
+            the optimiser's state itself: ``optimizer.step`` and its hooks do not run,
+            ``p.grad`` stays ``None``, and a parameter of the optimiser that the loss
+            does not reach gets a zero gradient (Adam still counts the step and decays
+            its moments, where eager Adam skips it). Learning rates are read from the
+            optimiser's groups at every update, so schedulers work. Build the updater
+            after moving the networks to their device: Adam's state is created then.
+            Defaults to ``False``.
         compile_mode (str, optional): as for :class:`~torchrl_lapal.trainers.SACUpdater`.
             Defaults to ``None``.
         cpp_wrapper (bool, optional): as for :class:`~torchrl_lapal.trainers.SACUpdater`.
@@ -165,6 +174,7 @@ class AdversarialRewardUpdater(CompiledStep):
         )
 
     _step_name = "the discriminator update"
+    _warn_stacklevel = 5  # _run_compiled < update < maybe_update < __call__ < caller
 
     def _why_not_compiled(self, names: dict[int, str]) -> str:
         """Why the compiled update does not apply (empty when it does)."""
@@ -175,8 +185,16 @@ class AdversarialRewardUpdater(CompiledStep):
             return "it implements plain Adam only (no amsgrad, maximize or weight_decay)"
         if self.loss.gradient_penalty > 0:
             return "the gradient penalty's autograd.grad does not compose with torch.func"
-        if any(parametrize.is_parametrized(m) for m in self.loss.modules()):
+        if type(self.loss).forward is not DiscriminatorLoss.forward:
+            return "the loss overrides forward (the compiled update calls loss_terms)"
+        modules = list(self.loss.modules())
+        if any(parametrize.is_parametrized(m) for m in modules):
             return "parametrized layers (spectral norm) update their buffers in place"
+        # The loss's own pre-hook is TorchRL's target-updater check; its forward is not called.
+        if any(m._forward_hooks or m._forward_pre_hooks for m in modules[1:]):
+            return "modules with forward hooks (hook-based spectral or weight norm)"
+        if any(isinstance(m, nn.modules.batchnorm._NormBase) for m in modules):
+            return "normalisation layers with running statistics update them in place"
         if any(id(p) not in names for p in self._params):
             return "the optimiser holds parameters that are not the loss's"
         return ""

@@ -65,6 +65,8 @@ class CompiledStep:
     num_updates: int
     #: What the warnings call the step ("SAC", "the discriminator update").
     _step_name = "the step"
+    #: Frames from a compile warning up to the user's call (``_run_compiled`` is 1).
+    _warn_stacklevel = 4
 
     def _setup_compile(
         self,
@@ -84,6 +86,8 @@ class CompiledStep:
         self.cpp_wrapper = bool(cpp_wrapper) and compile_mode is None
         self.decompose_tanh = decompose_tanh
         self._compiled_step: Any = None
+        #: Whether a compiled call succeeded in this process (a resumed run starts at False).
+        self._compiled_once = False
         self._state_lists: tuple | None = None
         if compile:
             self._init_adam_state()
@@ -107,7 +111,10 @@ class CompiledStep:
         groups = self.optimizer.param_groups
         state = self.optimizer.state
         if self._state_lists is None or self._state_lists[0] is not state:
-            # Rebuilt only when the optimiser's state is replaced (load_state_dict).
+            # Rebuilt only when the optimiser's state is replaced (load_state_dict, ours or
+            # the optimiser's own), which may hold no moments yet for some parameters.
+            self._init_adam_state()
+            state = self.optimizer.state
             self._state_lists = (
                 state,
                 [list(g["params"]) for g in groups],
@@ -120,9 +127,7 @@ class CompiledStep:
         return params, exp_avg, exp_avg_sq, steps, hyper
 
     def _reset_adam_lists(self) -> None:
-        self._state_lists = None
-        if self.compiled:
-            self._init_adam_state()
+        self._state_lists = None  # the next compiled call rebuilds them (and Adam's state)
 
     def _own_step(self) -> Callable:
         """``self._functional_step`` on a copy of its code object.
@@ -153,36 +158,40 @@ class CompiledStep:
         """The compiled step on ``args``; ``None`` when compiling failed and the step is now eager.
 
         A failure of the first call with the C++ wrapper compiles once more with the
-        Python one; a failure of that (or of any later call) is raised with
-        ``compile=True`` or after the first update, and otherwise turns the
-        updater eager with a warning.
+        Python one; a failure of that (or of any call after a compiled one succeeded
+        in this process) is raised with ``compile=True`` or after a success, and
+        otherwise turns the updater eager with a warning. A resumed run counts from
+        its own first call, so its fallbacks are those of a fresh one.
         """
         if self._compiled_step is None:
             self._compiled_step = self._compile()
         try:
             try:
-                return self._compiled_step(*args)
+                out = self._compiled_step(*args)
+                self._compiled_once = True
+                return out
             except Exception as err:
-                if not self.cpp_wrapper or self.num_updates > 0:
+                if not self.cpp_wrapper or self._compiled_once:
                     raise
                 # Compile once more with the Python wrapper; an error that is not the C++
                 # wrapper's (a bad batch, a failing reward_fn) fails there too and is raised.
                 self.cpp_wrapper = False
                 self._compiled_step = self._compile()
                 out = self._compiled_step(*args)
+                self._compiled_once = True
                 warnings.warn(
                     f"torch.compile with the C++ wrapper failed ({type(err).__name__}: {err}); "
                     f"{self._step_name} runs compiled with the Python wrapper",
-                    stacklevel=4,
+                    stacklevel=self._warn_stacklevel,
                 )
                 return out
         except Exception as err:  # any compiler failure falls back to eager
-            if self._strict_compile or self.num_updates > 0:
+            if self._strict_compile or self._compiled_once:
                 raise
             warnings.warn(
                 f"torch.compile failed ({type(err).__name__}: {err}); "
                 f"running {self._step_name} eagerly",
-                stacklevel=4,
+                stacklevel=self._warn_stacklevel,
             )
             self.compiled = False
             return None

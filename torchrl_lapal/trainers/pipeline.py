@@ -294,6 +294,7 @@ def make_adversarial_updater(
     device: str | torch.device = "cpu",
     compile: bool | str = False,
     compile_mode: str | None = None,
+    cpp_wrapper: bool | None = None,
 ) -> AdversarialRewardUpdater:
     """Wires the discriminator side of LAPAL (``cvae`` given) or GAIL (``cvae=None``).
 
@@ -327,7 +328,7 @@ def make_adversarial_updater(
     for GAIL) and ``encode`` (the ``LatentActionTransform`` writing
     ``"latent_action"`` in task-agnostic mode, else ``None``).
 
-    ``compile`` and ``compile_mode`` are :class:`AdversarialRewardUpdater`'s: ``True`` or
+    ``compile``, ``compile_mode`` and ``cpp_wrapper`` are :class:`AdversarialRewardUpdater`'s: ``True`` or
     ``"auto"`` runs each discriminator update as one compiled function (``"auto"``
     eagerly with a gradient penalty or spectral norm, which it does not cover).
     """
@@ -380,6 +381,7 @@ def make_adversarial_updater(
         max_updates_per_call=max_updates_per_call,
         compile=compile,
         compile_mode=compile_mode,
+        cpp_wrapper=cpp_wrapper,
     )
     updater.reward_model = reward_model
     updater.reward_action_key = reward_action_key
