@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 from tensordict import TensorDict
+from torch import nn
 
 from torchrl_lapal import ActionCVAE, CVAELoss, Discriminator, DiscriminatorLoss
 from torchrl_lapal.trainers import train_cvae
@@ -162,3 +164,19 @@ def test_sequential_is_net_call_for_what_it_does_not_unroll():
         torch._dynamo.reset()
         out = torch.compile(sequential)(net, x)
         torch.testing.assert_close(out, net(x), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_sequential_detach_params_passes_gradient_to_the_input_only(compiled):
+    """``sequential(net, x, detach_params=True)``: net(x)'s value, a gradient for x, none for net."""
+    from torchrl_lapal.modules.functional import sequential
+
+    torch.manual_seed(0)
+    net = nn.Sequential(nn.Linear(3, 8), nn.Tanh(), nn.Linear(8, 2))
+    x = torch.randn(4, 3, requires_grad=True)
+    fn = torch.compile(sequential) if compiled else sequential
+    out = fn(net, x, detach_params=True)
+    torch.testing.assert_close(out, net(x), rtol=1e-5, atol=1e-6)
+    out.sum().backward()
+    assert x.grad is not None and bool(x.grad.abs().sum() > 0)
+    assert all(p.grad is None for p in net.parameters())

@@ -4,6 +4,7 @@ objective against a module-level reference, moving-encoder rewards, optimisers a
 from __future__ import annotations
 
 import copy
+import re
 
 import pytest
 import torch
@@ -511,3 +512,47 @@ def test_discriminator_compile_options():
     # "auto" with a gradient penalty still updates (eagerly) and reports the penalty.
     eager = updater(DiscriminatorLoss(disc, gradient_penalty=1.0), adam, "auto")
     assert "loss_gradient_penalty" in eager.update(run.agent_batch()).keys()  # noqa: SIM118
+
+
+def _bias_gemms(code: str) -> list[str]:
+    """The addmm/baddbmm calls of Inductor's C++ wrapper ``code`` that add something other
+    than an earlier product: a bias, copied into the output before the product.
+
+    An addmm whose input is the output buffer of an earlier mm/bmm/addmm only accumulates
+    a second product (a weight gradient summed over two uses of the weight) and is kept.
+    """
+    calls = list(re.finditer(r"aoti_torch_cpu_(b?addmm|b?mm)_out\((\w+), (\w+)", code))
+    bias = []
+    for i, call in enumerate(calls):
+        if call.group(1) in ("addmm", "baddbmm"):
+            earlier = {c.group(2) for c in calls[:i]}  # buffers products were written to
+            if call.group(3) not in earlier:
+                bias.append(call.group(0))
+    return bias
+
+
+@pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
+def test_compiled_steps_keep_bias_adds_out_of_the_gemms(mode):
+    """The generated code of both compiled steps (SAC with its in-step discriminator
+    reward, and the discriminator update) runs every linear layer as a product plus a
+    separate bias add: no addmm/baddbmm onto a bias, whose broadcast copy
+    ``modules.functional.linear`` avoids."""
+    from torch._inductor.utils import run_and_get_code
+
+    run = Pipeline(mode, compile_discriminator=True)
+    step = SACUpdater(
+        run.sac,
+        compile=True,
+        reward_fn=run.updater.reward_model.reward,
+        reward_keys=("observation", run.updater.reward_action_key),
+    )
+    _, sac_code = run_and_get_code(step, run.agent_batch())
+    _, disc_code = run_and_get_code(run.updater.update, run.agent_batch())
+    for code in ("\n".join(sac_code), "\n".join(disc_code)):
+        assert "aoti_torch_cpu_mm_out" in code  # C++ wrapper code, with its products
+        assert _bias_gemms(code) == []
+    # The check does catch a bias GEMM: F.linear's lowering, compiled the same way.
+    x, w, b = torch.randn(8, 4), torch.randn(3, 4), torch.randn(3)
+    compiled = torch.compile(torch.nn.functional.linear, options={"cpp_wrapper": True})
+    _, code = run_and_get_code(compiled, x, w, b)
+    assert len(_bias_gemms("\n".join(code))) == 1

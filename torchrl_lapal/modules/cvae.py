@@ -139,11 +139,7 @@ class ActionCVAE(nn.Module):
         the encoder) but never reaches the decoder.
         """
         x = torch.cat([self._cast(observation), self._cast(latent_action)], -1)
-        if detach_decoder:
-            frozen = {k: v.detach() for k, v in self.decoder.named_parameters()}
-            out = torch.func.functional_call(self.decoder, frozen, (x,))
-        else:
-            out = sequential(self.decoder, x)
+        out = sequential(self.decoder, x, detach_params=detach_decoder)
         return self.action_loc + self.action_scale * torch.tanh(out)
 
     def sample_latent(

@@ -62,8 +62,12 @@ def _plain_linear(layer: nn.Module) -> TypeGuard[nn.Linear]:
 _SEQUENTIAL_FORWARDS = (nn.Sequential.forward, MLP.forward)
 
 
-def sequential(net: nn.Module, x: Tensor) -> Tensor:
+def sequential(net: nn.Module, x: Tensor, *, detach_params: bool = False) -> Tensor:
     """``net(x)`` for a sequential MLP, its ``nn.Linear`` layers through :func:`linear`.
+
+    With ``detach_params=True`` the network's parameters act as constants (the
+    gradient reaches ``x`` but not them): ``torch.func.functional_call`` with detached
+    parameters eagerly, detached weights and biases in the unrolled layers under compile.
 
     Used by :class:`~torchrl_lapal.Discriminator` and :class:`~torchrl_lapal.ActionCVAE`,
     so that they run this way inside the compiled SAC step. Eagerly, and for any
@@ -86,8 +90,23 @@ def sequential(net: nn.Module, x: Tensor) -> Tensor:
         and not getattr(net, "_reshape_out", False)
         and not _hooked(net)
     )
-    if not torch.compiler.is_compiling() or not plain:
+    unrolled = plain and torch.compiler.is_compiling()
+    if unrolled and detach_params:  # a layer called as it is would keep its parameters
+        unrolled = all(
+            _plain_linear(layer) or not list(layer.parameters()) for layer in net.children()
+        )
+    if not unrolled:
+        if detach_params:
+            frozen = {k: v.detach() for k, v in net.named_parameters()}
+            return torch.func.functional_call(net, frozen, (x,))
         return net(x)
     for layer in net.children():
-        x = linear(x, layer.weight, layer.bias) if _plain_linear(layer) else layer(x)
+        if _plain_linear(layer):
+            weight: Tensor = layer.weight
+            bias: Tensor | None = layer.bias
+            if detach_params:
+                weight, bias = weight.detach(), None if bias is None else bias.detach()
+            x = linear(x, weight, bias)
+        else:
+            x = layer(x)
     return x
