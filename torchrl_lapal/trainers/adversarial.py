@@ -14,8 +14,14 @@ from torchrl.data import ReplayBuffer
 from torchrl.envs.transforms import Transform
 from torchrl.trainers import TrainerHookBase
 
+from torchrl_lapal.modules.functional import _hooked
 from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
-from torchrl_lapal.trainers.compiled import CompiledStep, adam_update_, clip_grad_norm_
+from torchrl_lapal.trainers.compiled import (
+    CompiledStep,
+    adam_update_,
+    clip_grad_norm_,
+    unsupported_adam,
+)
 
 if TYPE_CHECKING:
     from torchrl_lapal.trainers.sac import SACUpdater
@@ -178,11 +184,9 @@ class AdversarialRewardUpdater(CompiledStep):
 
     def _why_not_compiled(self, names: dict[int, str]) -> str:
         """Why the compiled update does not apply (empty when it does)."""
-        opt = self.optimizer
-        if type(opt) is not torch.optim.Adam:
-            return f"it implements torch.optim.Adam only, not {type(opt).__name__}"
-        if any(g["amsgrad"] or g["maximize"] or g["weight_decay"] for g in opt.param_groups):
-            return "it implements plain Adam only (no amsgrad, maximize or weight_decay)"
+        problem = unsupported_adam(self.optimizer)
+        if problem:
+            return problem
         if self.loss.gradient_penalty > 0:
             return "the gradient penalty's autograd.grad does not compose with torch.func"
         if type(self.loss).forward is not DiscriminatorLoss.forward:
@@ -191,7 +195,7 @@ class AdversarialRewardUpdater(CompiledStep):
         if any(parametrize.is_parametrized(m) for m in modules):
             return "parametrized layers (spectral norm) update their buffers in place"
         # The loss's own pre-hook is TorchRL's target-updater check; its forward is not called.
-        if any(m._forward_hooks or m._forward_pre_hooks for m in modules[1:]):
+        if any(_hooked(m) for m in modules[1:]):
             return "modules with forward hooks (hook-based spectral or weight norm)"
         if any(isinstance(m, nn.modules.batchnorm._NormBase) for m in modules):
             return "normalisation layers with running statistics update them in place"
@@ -233,8 +237,12 @@ class AdversarialRewardUpdater(CompiledStep):
 
     def _eager_update(self, tensors: tuple[Tensor, ...]) -> TensorDictBase:
         keys = self.loss.tensor_keys
-        names = [keys.expert_observation, keys.expert_action, keys.agent_observation]
-        names.append(keys.agent_action)
+        names = (
+            keys.expert_observation,
+            keys.expert_action,
+            keys.agent_observation,
+            keys.agent_action,
+        )
         data = TensorDict(dict(zip(names, tensors, strict=True)), batch_size=[tensors[0].shape[0]])
         out = self.loss(data)
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
@@ -291,7 +299,6 @@ class AdversarialRewardUpdater(CompiledStep):
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.optimizer.load_state_dict(state_dict["optimizer"])
         self.num_updates = int(state_dict["num_updates"])
-        self._reset_adam_lists()
 
 
 class DiscriminatorHook(TrainerHookBase):

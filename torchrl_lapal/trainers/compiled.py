@@ -17,7 +17,16 @@ from typing import Any
 import torch
 from torch import Tensor
 
-__all__ = ["CompiledStep", "adam_update_", "clip_grad_norm_"]
+__all__ = ["CompiledStep", "adam_update_", "clip_grad_norm_", "unsupported_adam"]
+
+
+def unsupported_adam(optimizer: torch.optim.Optimizer) -> str:
+    """Why :func:`adam_update_` cannot stand for ``optimizer.step`` (empty when it can)."""
+    if type(optimizer) is not torch.optim.Adam:  # a subclass may step differently
+        return f"the compiled step implements torch.optim.Adam only, not {type(optimizer).__name__}"
+    if any(g["amsgrad"] or g["maximize"] or g["weight_decay"] for g in optimizer.param_groups):
+        return "the compiled step implements plain Adam only (no amsgrad, maximize or weight_decay)"
+    return ""
 
 
 def adam_update_(
@@ -94,9 +103,10 @@ class CompiledStep:
 
     def _init_adam_state(self) -> None:
         """Creates ``torch.optim.Adam``'s per-parameter state eagerly (it is lazy otherwise)."""
+        problem = unsupported_adam(self.optimizer)
+        if problem:
+            raise ValueError(problem)
         for group in self.optimizer.param_groups:
-            if group["amsgrad"] or group["maximize"] or group["weight_decay"]:
-                raise ValueError("the compiled step implements plain Adam only")
             for p in group["params"]:
                 state = self.optimizer.state[p]
                 if state:  # the compiled update keeps the step count beside its parameter
@@ -111,10 +121,9 @@ class CompiledStep:
         groups = self.optimizer.param_groups
         state = self.optimizer.state
         if self._state_lists is None or self._state_lists[0] is not state:
-            # Rebuilt only when the optimiser's state is replaced (load_state_dict, ours or
-            # the optimiser's own), which may hold no moments yet for some parameters.
+            # Rebuilt only when the optimiser's state is replaced (Optimizer.load_state_dict
+            # makes a new one), which may hold no moments yet for some parameters.
             self._init_adam_state()
-            state = self.optimizer.state
             self._state_lists = (
                 state,
                 [list(g["params"]) for g in groups],
@@ -125,9 +134,6 @@ class CompiledStep:
         _, params, exp_avg, exp_avg_sq, steps = self._state_lists
         hyper = [(g["lr"], *g["betas"], g["eps"]) for g in groups]  # read each step: lr may change
         return params, exp_avg, exp_avg_sq, steps, hyper
-
-    def _reset_adam_lists(self) -> None:
-        self._state_lists = None  # the next compiled call rebuilds them (and Adam's state)
 
     def _own_step(self) -> Callable:
         """``self._functional_step`` on a copy of its code object.

@@ -263,4 +263,3 @@ class SACUpdater(CompiledStep):
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.optimizer.load_state_dict(state_dict["optimizer"])
         self.num_updates = int(state_dict["num_updates"])
-        self._reset_adam_lists()
