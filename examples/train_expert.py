@@ -51,9 +51,10 @@ from torchrl_lapal.trainers import (
     EvalCurve,
     ImitationStep,
     SACUpdater,
-    evaluate_policy,
+    evaluate_episodes,
     load_checkpoint,
     make_base_env,
+    make_success_fn,
     restore_replay,
     save_checkpoint,
     save_replay_buffer,
@@ -80,6 +81,11 @@ class Config:
         "stop early once an evaluation's mean return reaches this, confirmed over "
         "final_episodes episodes",
     )
+    target_success: float | None = option(
+        None,
+        "with a success test (Door): stop early once an evaluation's success rate reaches "
+        "this (and target_return, if set), confirmed over final_episodes episodes",
+    )
     num_envs: int = option(1, "envs stepped together")
     frames_per_batch: int = option(1000, "frames per collector batch")
     utd: float = option(1.0, "SAC updates per env frame")
@@ -105,6 +111,13 @@ class Config:
     save_replay: bool = option(
         True, "write the replay buffer (<out_dir>/replay) with each checkpoint, for an exact resume"
     )
+
+
+def success_note(stats) -> str:
+    """``", success 4/5"``-style text for a log line; empty without a success test."""
+    if stats.successes is None:
+        return ""
+    return f", success {int(stats.successes.sum())}/{stats.successes.numel()}"
 
 
 def main(cfg: Config) -> dict:
@@ -182,7 +195,23 @@ def main(cfg: Config) -> dict:
     bar = tqdm(total=cfg.total_frames, initial=frames, desc=cfg.env, disable=not cfg.progress)
     t_train, credit, reached = time.time(), 0.0, False
     updates_at_start = sac_step.num_updates
-    eval_kw = {"num_episodes": cfg.eval_episodes, "max_steps": cfg.max_episode_steps}
+    success_fn = make_success_fn(cfg.env)
+    eval_kw = {
+        "num_episodes": cfg.eval_episodes,
+        "max_steps": cfg.max_episode_steps,
+        "success_fn": success_fn,
+    }
+    if cfg.target_success is not None and success_fn is None:
+        raise ValueError(f"target_success is set but {cfg.env} has no success test")
+
+    def target_met(stats) -> bool:
+        """Whether an evaluation reaches every target that is set (none set: never)."""
+        if cfg.target_return is None and cfg.target_success is None:
+            return False
+        return (cfg.target_return is None or stats.mean >= cfg.target_return) and (
+            cfg.target_success is None or stats.success_rate >= cfg.target_success
+        )
+
     for data in collector if frames < cfg.total_frames else ():
         replay.extend(data.reshape(-1).select(*TRANSITION_KEYS))
         frames += data.numel()
@@ -195,35 +224,36 @@ def main(cfg: Config) -> dict:
         collector.update_policy_weights_()
         if frames >= next_eval or frames >= cfg.total_frames:
             next_eval += cfg.eval_every_frames
-            mean, std = evaluate_policy(eval_env, actor, **eval_kw)
-            curve.add(frames, mean, std)
+            stats = evaluate_episodes(eval_env, actor, **eval_kw)
+            mean, std, success = stats.mean, stats.std, stats.success_rate
+            curve.add(frames, mean, std, success_rate=success)
             score, score_std, episodes = mean, std, cfg.eval_episodes
-            if cfg.target_return is not None and mean >= cfg.target_return:
+            if target_met(stats):
                 # A few episodes can reach the target by luck: confirm over final_episodes.
-                score, score_std = evaluate_policy(
-                    eval_env,
-                    actor,
-                    num_episodes=cfg.final_episodes,
-                    max_steps=cfg.max_episode_steps,
+                confirm = evaluate_episodes(
+                    eval_env, actor, **{**eval_kw, "num_episodes": cfg.final_episodes}
                 )
-                episodes = cfg.final_episodes
+                score, score_std, episodes = confirm.mean, confirm.std, cfg.final_episodes
                 print(
                     f"[{cfg.env}] {frames} frames: target check over {episodes} episodes: "
-                    f"{score:.1f} ± {score_std:.1f}",
+                    f"{score:.1f} ± {score_std:.1f}{success_note(confirm)}",
                     flush=True,
                 )
+                stats = confirm
             if score > best:
                 best = score
                 meta = {"env": cfg.env, "env_kwargs": env_kwargs, "frames": frames}
                 meta["return_mean"], meta["return_std"] = score, score_std
                 meta["episodes"] = episodes
+                meta["success_rate"] = stats.success_rate
                 save_policy(
                     actor, out / "best", observation_dim=obs_dim, num_cells=cfg.cells, metadata=meta
                 )
             bar.set_postfix(ret=f"{mean:.0f}", best=f"{best:.0f}")
             ups = (sac_step.num_updates - updates_at_start) / max(time.time() - t_train, 1e-9)
             print(
-                f"[{cfg.env}] {frames} frames: return {mean:.1f} ± {std:.1f} (best {best:.1f}), "
+                f"[{cfg.env}] {frames} frames: return {mean:.1f} ± {std:.1f} (best {best:.1f})"
+                f"{success_note(stats)}, "
                 f"alpha {float(losses['alpha']) if sac_step.num_updates else float('nan'):.3f}, "
                 f"{ups:.0f} updates/s in this session",
                 flush=True,
@@ -244,7 +274,7 @@ def main(cfg: Config) -> dict:
             plot_learning_curve(
                 out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {cfg.env}"
             )
-            if cfg.target_return is not None and score >= cfg.target_return:
+            if episodes == cfg.final_episodes and target_met(stats):
                 reached = True
                 break
     bar.close()
@@ -254,9 +284,8 @@ def main(cfg: Config) -> dict:
     if not (out / "best.pt").is_file():
         raise RuntimeError("no evaluation ran: raise total_frames above eval_every_frames")
     policy = load_policy(out / "best").to(cfg.device)
-    mean, std = evaluate_policy(
-        eval_env, policy, num_episodes=cfg.final_episodes, max_steps=cfg.max_episode_steps
-    )
+    final = evaluate_episodes(eval_env, policy, **{**eval_kw, "num_episodes": cfg.final_episodes})
+    mean, std = final.mean, final.std
     best_meta = json.loads((out / "best.json").read_text())
     metadata = {
         "env": cfg.env,
@@ -267,6 +296,7 @@ def main(cfg: Config) -> dict:
         "seed": cfg.seed,
         "return_mean": mean,
         "return_std": std,
+        "success_rate": final.success_rate,
         "episodes": cfg.final_episodes,
         "deterministic": True,
         "stopped_at_target": reached,

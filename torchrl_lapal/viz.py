@@ -20,7 +20,8 @@ def read_eval_csv(path: str | Path) -> dict[str, list[float]]:
 
 
 def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, *, title: str = "") -> Path:
-    """Return vs env frames with a std band and the expert/random reference lines."""
+    """Return vs env frames with a std band, the expert/random reference lines and, where
+    ``eval.csv`` has one, the success rate on a second axis."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -40,7 +41,16 @@ def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, *, title: str
     ax.set_xlabel("env frames")
     ax.set_ylabel("return")
     ax.set_title(title, fontsize=9)
-    ax.legend(loc="best")
+    handles, labels = ax.get_legend_handles_labels()
+    success = cols.get("success_rate", [])
+    if any(v == v for v in success):  # the task has a success test (Door)
+        twin = ax.twinx()
+        twin.plot(x, success, color="tab:green", marker=".", ls="--", label="success rate")
+        twin.set_ylim(-0.05, 1.05)
+        twin.set_ylabel("success rate")
+        h, lab = twin.get_legend_handles_labels()
+        handles, labels = handles + h, labels + lab
+    ax.legend(handles, labels, loc="best")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     out_png = Path(out_png)

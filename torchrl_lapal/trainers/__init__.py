@@ -5,11 +5,16 @@ from torchrl_lapal.trainers.adversarial import (
     DiscriminatorHook,
     ImitationStep,
 )
+from torchrl_lapal.trainers.evaluation import (
+    EpisodeStats,
+    EvalCurve,
+    evaluate_episodes,
+    evaluate_policy,
+    random_policy,
+)
 from torchrl_lapal.trainers.pipeline import (
     LAPAL_MODES,
-    EvalCurve,
     check_mode,
-    evaluate_policy,
     is_arm_reach,
     load_checkpoint,
     make_adversarial_updater,
@@ -17,7 +22,7 @@ from torchrl_lapal.trainers.pipeline import (
     make_expert_policy,
     make_logger,
     make_sac_loss,
-    random_policy,
+    make_success_fn,
     save_checkpoint,
     train_cvae,
 )
@@ -32,10 +37,12 @@ __all__ = [
     "LAPAL_MODES",
     "AdversarialRewardUpdater",
     "DiscriminatorHook",
+    "EpisodeStats",
     "EvalCurve",
     "ImitationStep",
     "SACUpdater",
     "check_mode",
+    "evaluate_episodes",
     "evaluate_policy",
     "is_arm_reach",
     "load_checkpoint",
@@ -45,6 +52,7 @@ __all__ = [
     "make_expert_policy",
     "make_logger",
     "make_sac_loss",
+    "make_success_fn",
     "random_policy",
     "restore_replay",
     "save_checkpoint",

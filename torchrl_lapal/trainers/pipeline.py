@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import csv
 import re
-from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium
@@ -15,12 +13,12 @@ from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, GymEnv, GymWrapper, TransformedEnv
 from torchrl.envs.transforms import Transform
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.record.loggers import CSVLogger
 from tqdm.auto import tqdm
 
 from torchrl_lapal.data.policies import load_policy
 from torchrl_lapal.envs.arm_reach import ArmReachEnv, ArmReachExpert
+from torchrl_lapal.envs.door import door_opened, is_door
 from torchrl_lapal.envs.transforms import DiscriminatorReward, LatentActionTransform
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.discriminator import Discriminator
@@ -29,12 +27,11 @@ from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.objectives.sac import FastSACLoss
 from torchrl_lapal.objectives.task_aware import TaskAwareSACLoss
 from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater
+from torchrl_lapal.trainers.evaluation import SuccessFn
 
 __all__ = [
     "LAPAL_MODES",
-    "EvalCurve",
     "check_mode",
-    "evaluate_policy",
     "is_arm_reach",
     "load_checkpoint",
     "make_adversarial_updater",
@@ -42,7 +39,7 @@ __all__ = [
     "make_expert_policy",
     "make_logger",
     "make_sac_loss",
-    "random_policy",
+    "make_success_fn",
     "save_checkpoint",
     "train_cvae",
 ]
@@ -119,6 +116,18 @@ def make_base_env(
     return env
 
 
+def make_success_fn(env_name: str) -> SuccessFn | None:
+    """The per-step success test of ``env_name`` for :func:`evaluate_episodes`, ``None`` if it has none.
+
+    ``Door-<arm>-v0``: the door is open (:func:`~torchrl_lapal.envs.door_opened`).
+
+    Examples:
+        >>> make_success_fn("Door-Sawyer-v0").__name__, make_success_fn("ArmReach-3")
+        ('door_opened', None)
+    """
+    return door_opened if is_door(env_name) else None
+
+
 def make_expert_policy(
     env_name: str, base_env: EnvBase, expert_path: str | None = None, *, noise_std: float = 0.0
 ) -> TensorDictModule:
@@ -137,47 +146,6 @@ def make_expert_policy(
             f"env {env_name!r} has no built-in expert: pass expert_path=<file saved by save_policy>"
         )
     return load_policy(expert_path)
-
-
-def random_policy(env: EnvBase) -> Callable[[TensorDictBase], TensorDictBase]:
-    """Uniform random actions from ``env.action_spec``."""
-
-    def policy(td: TensorDictBase) -> TensorDictBase:
-        return td.set("action", env.action_spec.rand())
-
-    return policy
-
-
-def evaluate_policy(
-    env: EnvBase,
-    policy: Callable[[TensorDictBase], TensorDictBase],
-    *,
-    num_episodes: int,
-    max_steps: int = 1000,
-    reward_key=("next", "reward"),
-) -> tuple[float, float]:
-    """Mean and std of the undiscounted return over ``num_episodes`` deterministic episodes.
-
-    Batched envs run their sub-envs in parallel; each episode counts up to its first done.
-
-    Examples:
-        >>> env = make_base_env("ArmReach-3", num_envs=4, seed=0)
-        >>> mean, std = evaluate_policy(env, random_policy(env), num_episodes=4, max_steps=50)
-        >>> mean < 0
-        True
-    """
-    returns: list[torch.Tensor] = []
-    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        while len(returns) < num_episodes:
-            data = env.rollout(max_steps, policy, break_when_all_done=True, auto_reset=True)
-            data = data.reshape(-1, data.shape[-1]) if data.ndim > 1 else data.unsqueeze(0)
-            done = data["next", "done"].squeeze(-1)
-            # Mask out everything after each sub-env's first done.
-            alive = (done.long().cumsum(-1) - done.long()) == 0
-            rewards = data.get(reward_key).squeeze(-1) * alive
-            returns.extend(rewards.sum(-1).double().unbind(0))
-    r = torch.stack(returns[:num_episodes])
-    return float(r.mean()), float(r.std(unbiased=False))
 
 
 def train_cvae(
@@ -387,72 +355,6 @@ def make_adversarial_updater(
     updater.reward_action_key = reward_action_key
     updater.encode = encode
     return updater
-
-
-class EvalCurve:
-    """Evaluations of a run, normalized with the expert and random returns, kept as ``eval.csv``.
-
-    Examples:
-        >>> import tempfile
-        >>> with tempfile.TemporaryDirectory() as d:
-        ...     curve = EvalCurve(d + "/eval.csv", expert_return=-5.0, random_return=-40.0)
-        ...     curve.add(1000, -12.0, 3.0)
-        ...     round(curve.normalized(-12.0), 3), len(EvalCurve.read(d + "/eval.csv"))
-        (0.8, 1)
-    """
-
-    HEADER = (
-        "env_frames,return_mean,return_std,normalized_return,expert_return,random_return,wall_s"
-    )
-
-    def __init__(
-        self, path: str | Path, *, expert_return: float | None, random_return: float | None
-    ) -> None:
-        self.path = Path(path)
-        self.expert_return = expert_return
-        self.random_return = random_return
-        self.rows: list[tuple[int, float, float]] = []
-        #: Seconds of the run (all its sessions) at each evaluation; ``None`` where unknown.
-        self.walls: list[float | None] = []
-
-    def normalized(self, ret: float) -> float:
-        """``(ret - random) / (expert - random)``; NaN without reference returns (expert training)."""
-        if self.expert_return is None or self.random_return is None:
-            return float("nan")
-        return (ret - self.random_return) / (self.expert_return - self.random_return)
-
-    def add(self, frames: int, mean: float, std: float, wall_s: float | None = None) -> None:
-        """Appends an evaluation and rewrites the CSV (small, so a crash loses nothing)."""
-        self.rows.append((int(frames), float(mean), float(std)))
-        self.walls.append(None if wall_s is None else float(wall_s))
-
-        def cell(x: float | None, fmt: str = ".4f") -> str:  # unknown values stay empty
-            return "" if x is None or x != x else format(x, fmt)
-
-        lines = [self.HEADER] + [
-            f"{f},{m:.4f},{s:.4f},{cell(self.normalized(m))},{cell(self.expert_return)},"
-            f"{cell(self.random_return)},{cell(w, '.1f')}"
-            for (f, m, s), w in zip(self.rows, self.walls, strict=True)
-        ]
-        self.path.write_text("\n".join(lines) + "\n")
-
-    def restore(self, up_to_frames: int) -> None:
-        """Reloads this curve's rows (and their wall times) up to ``up_to_frames`` from its CSV."""
-        with open(self.path, newline="") as f:
-            kept = [r for r in csv.DictReader(f) if int(r["env_frames"]) <= up_to_frames]
-        self.rows = [
-            (int(r["env_frames"]), float(r["return_mean"]), float(r["return_std"])) for r in kept
-        ]
-        self.walls = [float(r["wall_s"]) if r.get("wall_s") else None for r in kept]
-
-    @staticmethod
-    def read(path: str | Path) -> list[tuple[int, float, float]]:
-        """The ``(frames, mean, std)`` rows of an existing ``eval.csv``."""
-        with open(path, newline="") as f:
-            return [
-                (int(r["env_frames"]), float(r["return_mean"]), float(r["return_std"]))
-                for r in csv.DictReader(f)
-            ]
 
 
 def save_checkpoint(path: str | Path, state: dict) -> None:
