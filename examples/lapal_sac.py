@@ -44,7 +44,9 @@ from torchrl_lapal.data import (
     collect_demonstrations,
     episode_returns,
     load_demonstrations,
+    save_cvae,
     save_demonstrations,
+    save_policy,
 )
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.trainers import (
@@ -52,6 +54,7 @@ from torchrl_lapal.trainers import (
     ImitationStep,
     SACUpdater,
     check_mode,
+    evaluate_episodes,
     evaluate_policy,
     is_arm_reach,
     load_checkpoint,
@@ -60,6 +63,7 @@ from torchrl_lapal.trainers import (
     make_expert_policy,
     make_logger,
     make_sac_loss,
+    make_success_fn,
     random_policy,
     restore_replay,
     save_checkpoint,
@@ -399,8 +403,18 @@ def main(cfg: Config) -> dict:
         )
 
     # ---- training loop ----------------------------------------------------------------------
+    success_fn = make_success_fn(cfg.env)
+
+    def evaluate_and_record(at_frames: int) -> float:
+        """Evaluates the policy, appends it to the curve, returns the mean return."""
+        stats = evaluate_episodes(eval_env, actor, success_fn=success_fn, **eval_kw)
+        curve.add(
+            at_frames, stats.mean, stats.std, wall_s=run_seconds(), success_rate=stats.success_rate
+        )
+        return stats.mean
+
     if not curve.rows:
-        curve.add(0, *evaluate_policy(eval_env, actor, **eval_kw), wall_s=run_seconds())
+        evaluate_and_record(0)
     next_eval = (frames // cfg.eval_every_frames + 1) * cfg.eval_every_frames
     bar = tqdm(
         total=cfg.total_frames,
@@ -427,8 +441,7 @@ def main(cfg: Config) -> dict:
         out_of_time = cfg.max_wall_s is not None and run_seconds() >= cfg.max_wall_s
         if frames >= next_eval or frames >= cfg.total_frames or out_of_time:
             next_eval += cfg.eval_every_frames
-            mean, std = evaluate_policy(eval_env, actor, **eval_kw)
-            curve.add(frames, mean, std, wall_s=run_seconds())
+            mean = evaluate_and_record(frames)
             metrics = {
                 "eval/return": mean,
                 "eval/normalized_return": curve.normalized(mean),
@@ -436,6 +449,8 @@ def main(cfg: Config) -> dict:
                 "train/updates_per_s": (sac_step.num_updates - updates_at_start)
                 / (time.time() - t_train),
             }
+            if curve.success[-1] is not None:
+                metrics["eval/success_rate"] = curve.success[-1]
             if losses is not None:
                 metrics.update({f"sac/{k}": float(v) for k, v in losses.items()})
             if updater.last_metrics is not None:
@@ -494,7 +509,15 @@ def main(cfg: Config) -> dict:
         "compiled": sac_step.compiled,
         "discriminator_compiled": updater.compiled,
         "resumed": ckpt is not None,
+        "final_success_rate": curve.success[-1],
     }
+    # The final policy (and latent space) as weights + JSON, for examples/transfer.py.
+    meta = {"env": cfg.env, "env_kwargs": env_kw["env_kwargs"], "algo": label, "frames": frames}
+    save_policy(
+        actor, run / "policy", observation_dim=obs_dim, num_cells=cfg.actor_cells, metadata=meta
+    )
+    if cvae is not None:
+        save_cvae(cvae, run / "cvae", metadata={**meta, "cvae_beta": cfg.cvae_beta})
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     plot_learning_curve(run / "eval.csv", run / "learning_curve.png", title=name)
     print(json.dumps(summary, indent=2))

@@ -37,7 +37,7 @@ from torchrl_lapal.data import (
     load_policy,
     save_demonstrations,
 )
-from torchrl_lapal.trainers import make_base_env
+from torchrl_lapal.trainers import env_folder_name, make_base_env, make_success_fn
 from torchrl_lapal.utils import option, run_cli
 
 FIXED_HORIZON_KWARGS = {"terminate_when_unhealthy": False}
@@ -64,11 +64,21 @@ def default_env_kwargs(env: str) -> dict:
     return dict(FIXED_HORIZON_KWARGS) if env.split("-")[0] in TERMINATING_ENVS else {}
 
 
+def demo_success_rate(demos, success_fn) -> float | None:
+    """Share of demonstration episodes with a success at some step (``None``: no success test)."""
+    if success_fn is None:
+        return None
+    hit = success_fn(demos["next", "observation"]).long()
+    per_episode = torch.zeros(int(demos["episode"].max()) + 1, dtype=torch.long)
+    per_episode.index_add_(0, demos["episode"].reshape(-1), hit.reshape(-1))
+    return float((per_episode > 0).double().mean())
+
+
 def main(cfg: Config) -> dict:
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     t0 = time.time()
-    short = cfg.env.split("-")[0].lower()
+    short = env_folder_name(cfg.env)
     expert_path = Path(cfg.expert_path or Path("experts") / short / "expert")
     out = Path(cfg.out_dir or Path("demos") / short)
     if (out / "demonstrations.json").is_file():
@@ -93,6 +103,7 @@ def main(cfg: Config) -> dict:
         "episode_length_max": int(lengths.max()),
         "return_mean": float(returns.mean()),
         "return_std": float(returns.std(unbiased=False)),
+        "success_rate": demo_success_rate(demos, make_success_fn(cfg.env)),
         "deterministic": True,
         "config": dataclasses.asdict(cfg),
         "wall_s": round(time.time() - t0, 1),

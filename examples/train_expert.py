@@ -51,6 +51,7 @@ from torchrl_lapal.trainers import (
     EvalCurve,
     ImitationStep,
     SACUpdater,
+    env_folder_name,
     evaluate_episodes,
     load_checkpoint,
     make_base_env,
@@ -125,7 +126,7 @@ def main(cfg: Config) -> dict:
     torch.set_num_threads(cfg.threads)
     set_matmul_precision(cfg.matmul_precision)
     t_start = time.time()
-    out = Path(cfg.out_dir or Path("experts") / cfg.env.split("-")[0].lower())
+    out = Path(cfg.out_dir or Path("experts") / env_folder_name(cfg.env))
     ckpt_path = out / "checkpoint.pt"
     if cfg.resume and not ckpt_path.is_file():
         raise FileNotFoundError(f"resume=true but there is no {ckpt_path} to resume from")

@@ -1,11 +1,11 @@
-"""Plots: learning curves from the ``eval.csv`` files the training scripts write."""
+"""Plots: learning curves from the ``eval.csv`` files the training scripts write, rendered episodes."""
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
 
-__all__ = ["plot_learning_curve", "read_eval_csv"]
+__all__ = ["plot_learning_curve", "read_eval_csv", "render_episodes"]
 
 
 def read_eval_csv(path: str | Path) -> dict[str, list[float]]:
@@ -57,3 +57,102 @@ def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, *, title: str
     fig.savefig(out_png)
     plt.close(fig)
     return out_png
+
+
+def _gymnasium_env(env):
+    """The gymnasium env under a TorchRL ``GymEnv`` (possibly inside ``TransformedEnv``\\ s)."""
+    base = env
+    while hasattr(base, "base_env"):
+        base = base.base_env
+    if not hasattr(base, "_env") or not hasattr(base._env, "render"):
+        raise TypeError(f"{type(env).__name__} does not wrap a renderable gymnasium env")
+    return base._env
+
+
+def render_episodes(
+    policies: dict,
+    out_dir: str | Path,
+    *,
+    max_steps: int = 1000,
+    snapshot_steps: tuple[int, ...] = (0, 40, 80, 120, 200, 400),
+    gif_every: int = 4,
+    gif_size: int = 128,
+) -> tuple[Path, Path]:
+    """One deterministic episode per ``{label: (env, policy)}``, as a frame grid and a GIF.
+
+    Each env must wrap a gymnasium env made with ``render_mode="rgb_array"``. Writes
+    ``frames.png`` (one row per policy, the frames at ``snapshot_steps``, with the
+    episode's return) and ``episodes.gif`` (the policies side by side, every
+    ``gif_every``-th step, frames down-sampled to ``gif_size`` pixels).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    import torch
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    episodes: dict[str, tuple[list, float]] = {}
+    for label, (env, policy) in policies.items():
+        gym_env = _gymnasium_env(env)
+        frames: list = []
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = env.reset()
+            frames.append(gym_env.render())
+            data = env.rollout(
+                max_steps,
+                policy,
+                auto_reset=False,
+                tensordict=td,
+                callback=lambda _env, _td, frames=frames, gym_env=gym_env: frames.append(
+                    gym_env.render()
+                ),
+            )
+        episodes[label] = (frames, float(data["next", "reward"].sum()))
+    steps = [s for s in snapshot_steps if all(s < len(f) for f, _ in episodes.values())]
+    fig, axes = plt.subplots(
+        len(episodes), len(steps), figsize=(2 * len(steps), 2.1 * len(episodes)), squeeze=False
+    )
+    for i, (label, (frames, ret)) in enumerate(episodes.items()):
+        for j, s in enumerate(steps):
+            ax = axes[i][j]
+            ax.imshow(frames[s])
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if i == 0:
+                ax.set_title(f"step {s}", fontsize=8)
+            if j == 0:
+                ax.set_ylabel(f"{label}\nreturn {ret:.0f}", fontsize=7)
+    fig.tight_layout()
+    grid = out / "frames.png"
+    fig.savefig(grid, dpi=90)
+    plt.close(fig)
+
+    def small(frame):
+        stride = max(1, frame.shape[0] // gif_size)
+        return frame[::stride, ::stride]
+
+    length = min(len(f) for f, _ in episodes.values())
+    fig, axes = plt.subplots(1, len(episodes), figsize=(2.2 * len(episodes), 2.4), squeeze=False)
+    images = []
+    for ax, (label, (frames, _)) in zip(axes[0], episodes.items()):
+        images.append(ax.imshow(small(frames[0])))
+        ax.set_title(label, fontsize=7)
+        ax.axis("off")
+    fig.tight_layout()
+
+    def draw(t):
+        for image, (frames, _) in zip(images, episodes.values()):
+            image.set_data(small(frames[t]))
+        return images
+
+    gif = out / "episodes.gif"
+    FuncAnimation(fig, draw, frames=np.arange(0, length, gif_every), blit=True).save(
+        gif, writer=PillowWriter(fps=10)
+    )
+    plt.close(fig)
+    return grid, gif

@@ -8,7 +8,7 @@ from torchrl_lapal.data.demonstrations import (
     load_demonstrations,
     save_demonstrations,
 )
-from torchrl_lapal.data.policies import load_policy, save_policy
+from torchrl_lapal.data.policies import load_cvae, load_policy, save_cvae, save_policy
 from torchrl_lapal.data.sampling import UniformStorageSampler
 
 __all__ = [
@@ -17,8 +17,10 @@ __all__ = [
     "UniformStorageSampler",
     "collect_demonstrations",
     "episode_returns",
+    "load_cvae",
     "load_demonstrations",
     "load_policy",
+    "save_cvae",
     "save_demonstrations",
     "save_policy",
 ]

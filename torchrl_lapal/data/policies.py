@@ -1,4 +1,4 @@
-"""Saving and loading SAC expert policies: weights plus JSON metadata, no pickle."""
+"""Saving and loading policies and CVAEs: weights plus JSON metadata, no pickle."""
 
 from __future__ import annotations
 
@@ -6,12 +6,14 @@ import json
 from pathlib import Path
 
 import torch
+from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import ProbabilisticActor
 
+from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.sac import make_sac_actor
 
-__all__ = ["load_policy", "save_policy"]
+__all__ = ["load_cvae", "load_policy", "save_cvae", "save_policy"]
 
 
 def save_policy(
@@ -63,3 +65,58 @@ def load_policy(path: str | Path) -> ProbabilisticActor:
     )
     actor.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
     return actor
+
+
+def save_cvae(cvae: ActionCVAE, path: str | Path, *, metadata: dict | None = None) -> Path:
+    """Writes ``<path>.pt`` (state dict of tensors) and ``<path>.json`` (architecture, metadata).
+
+    Examples:
+        >>> import tempfile
+        >>> cvae = ActionCVAE(3, 2, latent_dim=2, num_cells=(8,))
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     _ = save_cvae(cvae, d + "/cvae", metadata={"env": "ArmReach-2"})
+        ...     again = load_cvae(d + "/cvae")
+        ...     again.num_cells, torch.equal(again.decoder[0].weight, cvae.decoder[0].weight)
+        ((8,), True)
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    info = {
+        "observation_dim": cvae.observation_dim,
+        "action_dim": cvae.action_dim,
+        "latent_dim": cvae.latent_dim,
+        "num_cells": list(cvae.num_cells),
+        "activation": cvae.activation_class.__name__,
+        "action_low": (cvae.action_loc - cvae.action_scale).tolist(),
+        "action_high": (cvae.action_loc + cvae.action_scale).tolist(),
+        "latent_bound": cvae.latent_bound,
+        **(metadata or {}),
+    }
+    torch.save(cvae.state_dict(), path.with_suffix(".pt"))
+    path.with_suffix(".json").write_text(json.dumps(info, indent=2))
+    return path
+
+
+def load_cvae(path: str | Path) -> ActionCVAE:
+    """Rebuilds a CVAE saved by :func:`save_cvae` (``torch.load(weights_only=True)``), in eval mode."""
+    path = Path(path)
+    meta_file, weights = path.with_suffix(".json"), path.with_suffix(".pt")
+    for f in (meta_file, weights):
+        if not f.is_file():
+            raise FileNotFoundError(f"CVAE file {f} not found")
+    info = json.loads(meta_file.read_text())
+    activation = getattr(nn, str(info.get("activation", "LeakyReLU")), None)
+    if not (isinstance(activation, type) and issubclass(activation, nn.Module)):
+        raise ValueError(f"{meta_file}: unknown activation {info.get('activation')!r}")
+    cvae = ActionCVAE(
+        info["observation_dim"],
+        info["action_dim"],
+        latent_dim=info["latent_dim"],
+        num_cells=info["num_cells"],
+        activation_class=activation,
+        action_low=torch.tensor(info["action_low"]),
+        action_high=torch.tensor(info["action_high"]),
+        latent_bound=info["latent_bound"],
+    )
+    cvae.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
+    return cvae.eval()

@@ -86,6 +86,8 @@ class ActionCVAE(nn.Module):
         self.action_dim = action_dim
         self.latent_dim = latent_dim
         self.latent_bound = float(latent_bound)
+        self.num_cells = tuple(int(c) for c in num_cells)
+        self.activation_class = activation_class
         self.encoder = MLP(
             in_features=observation_dim + action_dim,
             out_features=2 * latent_dim,

@@ -15,6 +15,7 @@ from torchrl_lapal.trainers.evaluation import (
 from torchrl_lapal.trainers.pipeline import (
     LAPAL_MODES,
     check_mode,
+    env_folder_name,
     is_arm_reach,
     load_checkpoint,
     make_adversarial_updater,
@@ -32,16 +33,25 @@ from torchrl_lapal.trainers.replay_io import (
     save_replay_buffer,
 )
 from torchrl_lapal.trainers.sac import SACUpdater
+from torchrl_lapal.trainers.transfer import (
+    TRANSFER_ROWS,
+    TransferResult,
+    train_behaviour_cloning,
+    transfer_latent_policy,
+)
 
 __all__ = [
     "LAPAL_MODES",
+    "TRANSFER_ROWS",
     "AdversarialRewardUpdater",
     "DiscriminatorHook",
     "EpisodeStats",
     "EvalCurve",
     "ImitationStep",
     "SACUpdater",
+    "TransferResult",
     "check_mode",
+    "env_folder_name",
     "evaluate_episodes",
     "evaluate_policy",
     "is_arm_reach",
@@ -57,5 +67,7 @@ __all__ = [
     "restore_replay",
     "save_checkpoint",
     "save_replay_buffer",
+    "train_behaviour_cloning",
     "train_cvae",
+    "transfer_latent_policy",
 ]

@@ -32,6 +32,7 @@ from torchrl_lapal.trainers.evaluation import SuccessFn
 __all__ = [
     "LAPAL_MODES",
     "check_mode",
+    "env_folder_name",
     "is_arm_reach",
     "load_checkpoint",
     "make_adversarial_updater",
@@ -50,6 +51,16 @@ _ARM_REACH = re.compile(r"^ArmReach(?:-(\d+))?$")
 def is_arm_reach(env_name: str) -> bool:
     """Whether ``env_name`` names the ``ArmReach`` task (``ArmReach`` or ``ArmReach-<N>``)."""
     return _ARM_REACH.match(env_name) is not None
+
+
+def env_folder_name(env_name: str) -> str:
+    """Default folder name of an env's expert and demos: lower case, version suffix dropped.
+
+    Examples:
+        >>> env_folder_name("HalfCheetah-v5"), env_folder_name("Door-Sawyer-v0")
+        ('halfcheetah', 'door-sawyer')
+    """
+    return re.sub(r"-v\d+$", "", env_name).lower()
 
 
 class _DropInfo(gymnasium.Wrapper):

@@ -1,0 +1,162 @@
+"""Latent-policy transfer: the library function and ``examples/transfer.py`` on ArmReach."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from torchrl.data import Bounded
+
+from torchrl_lapal import ActionCVAE
+from torchrl_lapal.data import collect_demonstrations
+from torchrl_lapal.modules.sac import make_sac_actor
+from torchrl_lapal.trainers import (
+    TRANSFER_ROWS,
+    evaluate_episodes,
+    make_base_env,
+    make_expert_policy,
+    train_cvae,
+    transfer_latent_policy,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGET = {"link_lengths": [0.5, 0.3, 0.2], "max_joint_speed": 2.0}
+
+
+def _env(kwargs=None, batch=8, seed=7):
+    return make_base_env("ArmReach-3", num_envs=batch, seed=seed, env_kwargs=kwargs or {})
+
+
+@pytest.fixture(scope="module")
+def setup():
+    torch.manual_seed(0)
+    source_demos = collect_demonstrations(
+        _env(), make_expert_policy("ArmReach-3", _env(), noise_std=0.03), 8, max_steps=50
+    )
+    obs_dim = source_demos["observation"].shape[-1]
+    source_cvae = ActionCVAE(obs_dim, 3, latent_dim=2, num_cells=(32, 32))
+    train_cvae(source_cvae, source_demos, iterations=200, lr=3e-3, progress=False)
+    target_expert = make_expert_policy("ArmReach-3", _env(TARGET), noise_std=0.0)
+    target_demos = collect_demonstrations(_env(TARGET), target_expert, 16, max_steps=50)
+    actor = make_sac_actor(obs_dim, Bounded(-1, 1, shape=(2,)), num_cells=(16,))
+    result = transfer_latent_policy(
+        actor,
+        source_cvae.requires_grad_(False),
+        target_demos,
+        lambda: _env(TARGET),
+        target_expert,
+        episodes=8,
+        max_steps=50,
+        cvae_iterations=300,
+        seed=0,
+        progress=False,
+    )
+    return result, target_expert, target_demos, source_cvae, actor
+
+
+def test_every_row_is_evaluated_from_the_same_initial_states(setup):
+    result, target_expert, *_ = setup
+    assert tuple(result.rows) == TRANSFER_ROWS
+    again = evaluate_episodes(_env(TARGET), target_expert, num_episodes=8, max_steps=50)
+    assert torch.allclose(result.rows["target_expert"].returns, again.returns)
+    # The expert is far above random actions; normalisation maps them to 1 and 0.
+    assert result.normalized("target_expert") == pytest.approx(1.0)
+    assert result.normalized("random") == pytest.approx(0.0)
+    assert result.rows["target_expert"].mean > result.rows["random"].mean + 5
+
+
+def test_target_cvae_and_cloning_are_trained_on_the_target_demos(setup):
+    result, _, target_demos, source_cvae, _ = setup
+    cvae = result.target_cvae
+    assert cvae.num_cells == source_cvae.num_cells and cvae.latent_dim == source_cvae.latent_dim
+    with torch.no_grad():
+        obs, act = target_demos["observation"], target_demos["action"]
+        variance = float(act.var(0).mean())
+        recon = cvae.decode(obs, cvae.encode(obs, act))
+        bc = result.behaviour_cloning(target_demos.select("observation").clone())["action"]
+    assert float((recon - act).pow(2).mean()) < 0.5 * variance
+    assert result.bc_metrics["mse"] < variance
+    assert float((bc - act).pow(2).mean()) == pytest.approx(result.bc_metrics["mse"], rel=1e-4)
+
+
+def test_report_files_and_verdicts(setup, tmp_path):
+    result, *_ = setup
+    result.write(tmp_path, title="ArmReach-3 transfer")
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["rows"]) == set(TRANSFER_ROWS)
+    assert summary["verdict_measure"] == "normalized_return"  # ArmReach returns are negative
+    assert summary["rows"]["random"]["success_rate"] is None
+    verdicts = result.verdicts()
+    assert len(verdicts) == 5
+    expected = result.normalized("transferred") >= 0.85
+    assert verdicts["transferred_at_least_0.85_of_expert"] is expected
+    table = (tmp_path / "table.md").read_text()
+    assert table.count("\n|") == len(TRANSFER_ROWS) + 2 and "(`transferred`)" in table
+    assert (tmp_path / "transfer.png").stat().st_size > 1000
+
+
+def test_mismatched_state_layout_is_refused(setup):
+    _, target_expert, target_demos, _, actor = setup
+    wrong = ActionCVAE(5, 3, latent_dim=2, num_cells=(8,))
+    with pytest.raises(ValueError, match="share the state layout"):
+        transfer_latent_policy(
+            actor, wrong, target_demos, lambda: _env(TARGET), target_expert, cvae_iterations=1
+        )
+
+
+def _run(*args, timeout=300):
+    return subprocess.run(
+        [sys.executable, *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
+
+
+def test_transfer_script_end_to_end(tmp_path):
+    tiny = [
+        "env=ArmReach-3",
+        "num_demos=8",
+        "total_frames=256",
+        "frames_per_batch=64",
+        "num_envs=4",
+        "init_random_frames=128",
+        "utd=0.25",
+        "cvae_iterations=50",
+        "eval_every_frames=256",
+        "eval_episodes=4",
+        "batch_size=32",
+        "actor_cells=16,16",
+        "critic_cells=16,16",
+        "progress=false",
+        "compile=false",
+        "logger=none",
+        f"run_dir={tmp_path}",
+    ]
+    proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "exp_name=src")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = _run(
+        str(ROOT / "examples" / "transfer.py"),
+        f"source_run={tmp_path / 'src'}",
+        "target_env=ArmReach-3",
+        "target_env_kwargs=" + json.dumps(TARGET),
+        f"target_demos={tmp_path / 'target_demos'}",
+        "num_demos=8",
+        "episodes=4",
+        "max_episode_steps=50",
+        "progress=false",
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = tmp_path / "src" / "transfer" / "armreach-3"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["cvae_iterations"] == 50  # the source run's budget by default
+    assert summary["target_env_kwargs"] == TARGET
+    for name in ("table.md", "transfer.png", "target_cvae.pt", "target_cvae.json"):
+        assert (out / name).is_file(), name
+    assert (tmp_path / "target_demos" / "demonstrations.json").is_file()
+
+    proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "algo=gail", "exp_name=gail")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = _run(str(ROOT / "examples" / "transfer.py"), f"source_run={tmp_path / 'gail'}")
+    assert proc.returncode != 0 and "GAIL runs have no latent space" in proc.stderr
