@@ -125,3 +125,73 @@ def test_success_is_the_open_door(panda):
         success_fn=make_success_fn("Door-Panda-v0"),
     )
     assert stats.success_rate == 0.0 and stats.returns.shape == (2,)
+
+
+def test_lapal_run_and_transfer_on_door(tmp_path):
+    """The Door ids through examples/lapal_sac.py and examples/transfer.py (tiny budgets)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from torchrl.data import Bounded
+
+    from torchrl_lapal.data import save_policy
+    from torchrl_lapal.modules.sac import make_sac_actor
+
+    root = Path(__file__).resolve().parents[1]
+    for arm in ("panda", "sawyer"):  # stand-in experts: untrained policies
+        actor = make_sac_actor(46, Bounded(-1, 1, shape=(8,)), num_cells=(16,))
+        save_policy(actor, tmp_path / arm / "expert", observation_dim=46, num_cells=(16,))
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+
+    def run(script, *args):
+        cmd = [sys.executable, str(root / "examples" / script), *args]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=root, env=env)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+
+    run(
+        "lapal_sac.py",
+        "env=Door-Panda-v0",
+        f"expert_path={tmp_path / 'panda' / 'expert'}",
+        'env_kwargs={"horizon": 20}',
+        "num_demos=4",
+        "total_frames=128",
+        "frames_per_batch=64",
+        "num_envs=2",
+        "init_random_frames=64",
+        "utd=0.25",
+        "cvae_iterations=20",
+        "eval_every_frames=128",
+        "eval_episodes=2",
+        "batch_size=32",
+        "actor_cells=16,16",
+        "critic_cells=16,16",
+        "progress=false",
+        "compile=false",
+        "logger=none",
+        f"run_dir={tmp_path}",
+        "exp_name=src",
+    )
+    summary = json.loads((tmp_path / "src" / "summary.json").read_text())
+    assert summary["final_success_rate"] == 0.0  # a random-ish policy never opens the door
+    assert "success_rate" in (tmp_path / "src" / "eval.csv").read_text().splitlines()[0]
+    run(
+        "transfer.py",
+        f"source_run={tmp_path / 'src'}",
+        "target_env=Door-Sawyer-v0",
+        'target_env_kwargs={"horizon": 20}',
+        f"target_expert={tmp_path / 'sawyer' / 'expert'}",
+        f"target_demos={tmp_path / 'sawyer_demos'}",
+        "num_demos=2",
+        "episodes=2",
+        "max_episode_steps=20",
+        "render=true",
+        "progress=false",
+    )
+    out = tmp_path / "src" / "transfer" / "door-sawyer"
+    rows = json.loads((out / "summary.json").read_text())["rows"]
+    assert rows["transferred"]["success_rate"] == 0.0 and rows["random"]["episodes"] == 2
+    assert (out / "frames.png").stat().st_size > 10_000
+    assert (out / "episodes.gif").stat().st_size > 10_000
