@@ -116,7 +116,7 @@ def build(variant: str, obs_dim: int, act_dim: int, stored: int):
             _with_globals(
                 sac_module.FastSACLoss,
                 ("_loc_scale", "_critic_ensemble", "functional_losses"),
-                _mlp=_addmm_mlp,
+                mlp_forward=_addmm_mlp,
                 _ensemble_tail=_baddbmm_tail,
             )
         )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TypeGuard
 
 import torch
@@ -9,7 +10,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torchrl.modules import MLP
 
-__all__ = ["linear", "sequential"]
+__all__ = ["has_hooks", "linear", "mlp_forward", "mlp_structure", "sequential"]
 
 
 def linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
@@ -45,7 +46,8 @@ def linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
     return (out.unsqueeze(0) + bias).squeeze(0)
 
 
-def _hooked(module: nn.Module) -> bool:
+def has_hooks(module: nn.Module) -> bool:
+    """Whether ``module`` has forward hooks or forward pre-hooks (which a functional call skips)."""
     return bool(module._forward_hooks or module._forward_pre_hooks)
 
 
@@ -54,7 +56,7 @@ def _plain_linear(layer: nn.Module) -> TypeGuard[nn.Linear]:
     return (
         isinstance(layer, nn.Linear)
         and type(layer).forward is nn.Linear.forward
-        and not _hooked(layer)
+        and not has_hooks(layer)
     )
 
 
@@ -88,7 +90,7 @@ def sequential(net: nn.Module, x: Tensor, *, detach_params: bool = False) -> Ten
         isinstance(net, nn.Sequential)
         and type(net).forward in _SEQUENTIAL_FORWARDS
         and not getattr(net, "_reshape_out", False)
-        and not _hooked(net)
+        and not has_hooks(net)
     )
     unrolled = plain and torch.compiler.is_compiling()
     if unrolled and detach_params:  # a layer called as it is would keep its parameters
@@ -109,4 +111,49 @@ def sequential(net: nn.Module, x: Tensor, *, detach_params: bool = False) -> Ten
             x = linear(x, weight, bias)
         else:
             x = layer(x)
+    return x
+
+
+_ACTIVATIONS = (nn.ReLU, nn.Tanh, nn.ELU, nn.LeakyReLU, nn.SiLU, nn.GELU)
+
+
+def mlp_structure(module: nn.Module, what: str) -> tuple[list[tuple[str, ...]], list[nn.Module]]:
+    """Key paths of the Linear layers of ``module`` (in order) and the activations between them."""
+    linear_paths: list[tuple[str, ...]] = []
+    activations: list[nn.Module] = []
+    for name, sub in module.named_modules():
+        if isinstance(sub, nn.Linear):
+            if len(activations) != len(linear_paths):
+                raise ValueError(
+                    f"FastSACLoss: the {what} has two Linear layers without an activation "
+                    f"between them ({name}); use torchrl.objectives.SACLoss for it"
+                )
+            linear_paths.append(tuple(name.split(".")))
+        elif isinstance(sub, _ACTIVATIONS):
+            if len(activations) != len(linear_paths) - 1:
+                raise ValueError(
+                    f"FastSACLoss: the {what} has two activations in a row or one before any "
+                    f"Linear layer ({name}); use torchrl.objectives.SACLoss for it"
+                )
+            activations.append(sub)
+        elif isinstance(sub, nn.Dropout | nn.LayerNorm | nn.BatchNorm1d):
+            raise ValueError(
+                f"FastSACLoss supports plain MLPs; the {what} has {type(sub).__name__} at {name}. "
+                "Use torchrl.objectives.SACLoss for it."
+            )
+    if not linear_paths or len(activations) != len(linear_paths) - 1:
+        raise ValueError(
+            f"FastSACLoss: the {what} must be Linear layers with one activation between "
+            f"consecutive layers (found {len(linear_paths)} Linear, {len(activations)} activations)"
+        )
+    return linear_paths, activations
+
+
+def mlp_forward(params: Sequence[Tensor], x: Tensor, activations: Sequence[nn.Module]) -> Tensor:
+    """``x`` through the MLP whose ``[weight, bias, ...]`` are ``params`` (:func:`linear` layers)."""
+    n = len(params) // 2
+    for i in range(n):
+        x = linear(x, params[2 * i], params[2 * i + 1])
+        if i < n - 1:
+            x = activations[i](x)
     return x

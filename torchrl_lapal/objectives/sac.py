@@ -61,54 +61,13 @@ from torchrl.objectives import SACLoss
 from torchrl.objectives.utils import ValueEstimators
 from torchrl.objectives.value import TD0Estimator
 
-from torchrl_lapal.modules.functional import linear
+from torchrl_lapal.modules.functional import linear, mlp_forward, mlp_structure
 
 __all__ = ["FastSACLoss"]
 
-_ACTIVATIONS = (nn.ReLU, nn.Tanh, nn.ELU, nn.LeakyReLU, nn.SiLU, nn.GELU)
+
 _DISTANCES = {"smooth_l1": F.smooth_l1_loss, "l2": F.mse_loss, "l1": F.l1_loss}
 _LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
-
-
-def _mlp_structure(module: nn.Module, what: str) -> tuple[list[tuple[str, ...]], list[nn.Module]]:
-    """Key paths of the Linear layers of ``module`` (in order) and the activations between them."""
-    linear_paths: list[tuple[str, ...]] = []
-    activations: list[nn.Module] = []
-    for name, sub in module.named_modules():
-        if isinstance(sub, nn.Linear):
-            if len(activations) != len(linear_paths):
-                raise ValueError(
-                    f"FastSACLoss: the {what} has two Linear layers without an activation "
-                    f"between them ({name}); use torchrl.objectives.SACLoss for it"
-                )
-            linear_paths.append(tuple(name.split(".")))
-        elif isinstance(sub, _ACTIVATIONS):
-            if len(activations) != len(linear_paths) - 1:
-                raise ValueError(
-                    f"FastSACLoss: the {what} has two activations in a row or one before any "
-                    f"Linear layer ({name}); use torchrl.objectives.SACLoss for it"
-                )
-            activations.append(sub)
-        elif isinstance(sub, nn.Dropout | nn.LayerNorm | nn.BatchNorm1d):
-            raise ValueError(
-                f"FastSACLoss supports plain MLPs; the {what} has {type(sub).__name__} at {name}. "
-                "Use torchrl.objectives.SACLoss for it."
-            )
-    if not linear_paths or len(activations) != len(linear_paths) - 1:
-        raise ValueError(
-            f"FastSACLoss: the {what} must be Linear layers with one activation between "
-            f"consecutive layers (found {len(linear_paths)} Linear, {len(activations)} activations)"
-        )
-    return linear_paths, activations
-
-
-def _mlp(params: Sequence[Tensor], x: Tensor, activations: Sequence[nn.Module]) -> Tensor:
-    n = len(params) // 2
-    for i in range(n):
-        x = linear(x, params[2 * i], params[2 * i + 1])
-        if i < n - 1:
-            x = activations[i](x)
-    return x
 
 
 def _ensemble_tail(
@@ -195,8 +154,8 @@ class FastSACLoss(SACLoss):
     # ---- structure -------------------------------------------------------------------
     def _build_program(self) -> None:
         actor, critic = self.actor_network, self.qvalue_network
-        actor_paths, self._actor_activations = _mlp_structure(actor, "actor")
-        critic_paths, self._critic_activations = _mlp_structure(critic, "critic")
+        actor_paths, self._actor_activations = mlp_structure(actor, "actor")
+        critic_paths, self._critic_activations = mlp_structure(critic, "critic")
         extractors = [m for m in actor.modules() if isinstance(m, NormalParamExtractor)]
         if len(extractors) != 1:
             raise ValueError("FastSACLoss: the actor must end in one NormalParamExtractor")
@@ -312,7 +271,7 @@ class FastSACLoss(SACLoss):
 
     # ---- the functional program ------------------------------------------------------------
     def _loc_scale(self, actor_params: Sequence[Tensor], obs: Tensor) -> tuple[Tensor, Tensor]:
-        loc, raw = _mlp(actor_params, obs, self._actor_activations).chunk(2, -1)
+        loc, raw = mlp_forward(actor_params, obs, self._actor_activations).chunk(2, -1)
         return loc, self._scale_mapping(raw).clamp_min(self._scale_lb)
 
     def sample_action(

@@ -62,7 +62,8 @@ from torch import Tensor
 from torchrl.objectives import SACLoss
 
 from torchrl_lapal.modules.cvae import ActionCVAE
-from torchrl_lapal.objectives.sac import FastSACLoss, _mlp, _mlp_structure
+from torchrl_lapal.modules.functional import mlp_forward, mlp_structure
+from torchrl_lapal.objectives.sac import FastSACLoss
 
 __all__ = ["TaskAwareSACLoss"]
 
@@ -162,7 +163,7 @@ class TaskAwareSACLoss(FastSACLoss):
         self.register_buffer(
             "_env_action_scale", action_decoder.action_scale.clone(), persistent=False
         )
-        paths, self._decoder_activations = _mlp_structure(self.decoder_network, "decoder")
+        paths, self._decoder_activations = mlp_structure(self.decoder_network, "decoder")
         self._decoder_layers = [self.decoder_network.get_submodule(".".join(p)) for p in paths]
         if (
             self._decoder_layers[0].in_features
@@ -190,7 +191,9 @@ class TaskAwareSACLoss(FastSACLoss):
         self, decoder_params: Sequence[Tensor], observation: Tensor, latent: Tensor
     ) -> Tensor:
         """``h(s, z)`` computed from a list of decoder tensors (functional form of ``ActionCVAE.decode``)."""
-        out = _mlp(decoder_params, torch.cat([observation, latent], -1), self._decoder_activations)
+        out = mlp_forward(
+            decoder_params, torch.cat([observation, latent], -1), self._decoder_activations
+        )
         return self._env_action_loc + self._env_action_scale * torch.tanh(out)
 
     @torch.no_grad()

@@ -14,7 +14,7 @@ from torchrl.data import ReplayBuffer
 from torchrl.envs.transforms import Transform
 from torchrl.trainers import TrainerHookBase
 
-from torchrl_lapal.modules.functional import _hooked
+from torchrl_lapal.modules.functional import has_hooks
 from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.trainers.compiled import (
     CompiledStep,
@@ -195,7 +195,7 @@ class AdversarialRewardUpdater(CompiledStep):
         if any(parametrize.is_parametrized(m) for m in modules):
             return "parametrized layers (spectral norm) update their buffers in place"
         # The loss's own pre-hook is TorchRL's target-updater check; its forward is not called.
-        if any(_hooked(m) for m in modules[1:]):
+        if any(has_hooks(m) for m in modules[1:]):
             return "modules with forward hooks (hook-based spectral or weight norm)"
         if any(isinstance(m, nn.modules.batchnorm._NormBase) for m in modules):
             return "normalisation layers with running statistics update them in place"
