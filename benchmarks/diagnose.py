@@ -42,10 +42,10 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from torchrl_lapal.data import load_checkpoint
 from torchrl_lapal.data.demonstrations import load_demonstrations
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.discriminator import Discriminator
-from torchrl_lapal.trainers.pipeline import load_checkpoint
 
 NOISE = (0.05, 0.1, 0.2)
 

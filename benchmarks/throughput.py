@@ -73,14 +73,10 @@ from torchrl.objectives import SACLoss
 
 from torchrl_lapal import ActionCVAE, Discriminator, LatentActionTransform
 from torchrl_lapal.data import TRANSITION_KEYS, UniformStorageSampler
+from torchrl_lapal.envs import make_base_env
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.objectives import FastSACLoss
-from torchrl_lapal.trainers import (
-    ImitationStep,
-    SACUpdater,
-    make_adversarial_updater,
-    make_base_env,
-)
+from torchrl_lapal.trainers import ImitationStep, SACUpdater, make_adversarial_updater
 from torchrl_lapal.utils import MATMUL_PRECISIONS, set_matmul_precision
 
 DIMS = {"HalfCheetah-v5": (17, 6), "Humanoid-v5": (348, 17)}

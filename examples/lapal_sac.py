@@ -43,11 +43,16 @@ from torchrl_lapal.data import (
     UniformStorageSampler,
     collect_demonstrations,
     episode_returns,
+    load_checkpoint,
     load_demonstrations,
+    restore_replay,
+    save_checkpoint,
     save_cvae,
     save_demonstrations,
     save_policy,
+    save_replay_buffer,
 )
+from torchrl_lapal.envs import is_arm_reach, make_base_env, make_success_fn
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.trainers import (
     EvalCurve,
@@ -56,18 +61,11 @@ from torchrl_lapal.trainers import (
     check_mode,
     evaluate_episodes,
     evaluate_policy,
-    is_arm_reach,
-    load_checkpoint,
     make_adversarial_updater,
-    make_base_env,
     make_expert_policy,
     make_logger,
     make_sac_loss,
-    make_success_fn,
     random_policy,
-    restore_replay,
-    save_checkpoint,
-    save_replay_buffer,
     train_cvae,
 )
 from torchrl_lapal.utils import option, run_cli, set_matmul_precision

@@ -37,7 +37,7 @@ from torchrl_lapal.data import (
     load_policy,
     save_demonstrations,
 )
-from torchrl_lapal.trainers import env_folder_name, make_base_env, make_success_fn
+from torchrl_lapal.envs import env_folder_name, make_base_env, make_success_fn
 from torchrl_lapal.utils import option, run_cli
 
 FIXED_HORIZON_KWARGS = {"terminate_when_unhealthy": False}

@@ -44,22 +44,20 @@ from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from tqdm.auto import tqdm
 
-from torchrl_lapal.data import TRANSITION_KEYS, UniformStorageSampler, load_policy, save_policy
-from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
-from torchrl_lapal.objectives import FastSACLoss
-from torchrl_lapal.trainers import (
-    EvalCurve,
-    ImitationStep,
-    SACUpdater,
-    env_folder_name,
-    evaluate_episodes,
+from torchrl_lapal.data import (
+    TRANSITION_KEYS,
+    UniformStorageSampler,
     load_checkpoint,
-    make_base_env,
-    make_success_fn,
+    load_policy,
     restore_replay,
     save_checkpoint,
+    save_policy,
     save_replay_buffer,
 )
+from torchrl_lapal.envs import env_folder_name, make_base_env, make_success_fn
+from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
+from torchrl_lapal.objectives import FastSACLoss
+from torchrl_lapal.trainers import EvalCurve, ImitationStep, SACUpdater, evaluate_episodes
 from torchrl_lapal.utils import option, run_cli, set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
 

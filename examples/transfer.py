@@ -50,15 +50,15 @@ from torchrl_lapal.data import (
     save_cvae,
     save_demonstrations,
 )
-from torchrl_lapal.envs import LatentActionTransform, is_door
-from torchrl_lapal.trainers import (
+from torchrl_lapal.envs import (
+    LatentActionTransform,
     env_folder_name,
     is_arm_reach,
+    is_door,
     make_base_env,
-    make_expert_policy,
     make_success_fn,
-    transfer_latent_policy,
 )
+from torchrl_lapal.trainers import make_expert_policy, transfer_latent_policy
 from torchrl_lapal.utils import option, run_cli
 from torchrl_lapal.viz import render_episodes
 

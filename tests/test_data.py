@@ -150,7 +150,7 @@ def test_replay_buffer_round_trip_and_stale_copies(tmp_path):
     """save/load_replay_buffer keep contents and cursor; a copy of another checkpoint is refused."""
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-    from torchrl_lapal.trainers import load_replay_buffer, restore_replay, save_replay_buffer
+    from torchrl_lapal.data import load_replay_buffer, restore_replay, save_replay_buffer
 
     def buffer():
         return TensorDictReplayBuffer(storage=LazyTensorStorage(10))
@@ -182,7 +182,7 @@ def test_replay_buffer_saves_only_new_transitions_across_wraps(tmp_path):
     loading replays snapshot + segments into the same ring contents and cursor."""
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-    from torchrl_lapal.trainers import load_replay_buffer, save_replay_buffer
+    from torchrl_lapal.data import load_replay_buffer, save_replay_buffer
 
     counter = iter(range(10_000))
 
@@ -253,7 +253,7 @@ def test_replay_buffer_survives_refills_and_crash_leftovers(tmp_path):
     that cannot be read back leaves the buffer empty and is reported."""
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-    from torchrl_lapal.trainers import load_replay_buffer, restore_replay, save_replay_buffer
+    from torchrl_lapal.data import load_replay_buffer, restore_replay, save_replay_buffer
 
     def buffer():
         return TensorDictReplayBuffer(storage=LazyTensorStorage(10))
@@ -302,7 +302,7 @@ def test_replay_buffer_reads_the_first_format(tmp_path):
     """A folder of the first format (one ``data`` snapshot, no segments) still loads."""
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-    from torchrl_lapal.trainers import load_replay_buffer, save_replay_buffer
+    from torchrl_lapal.data import load_replay_buffer, save_replay_buffer
 
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(6))
     rb.extend(TensorDict({"x": torch.arange(8.0)}, [8]))

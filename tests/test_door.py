@@ -10,9 +10,9 @@ pytest.importorskip("robosuite")
 
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_lapal.envs import DoorEnv, door_opened
+from torchrl_lapal.envs import DoorEnv, door_opened, make_base_env, make_success_fn
 from torchrl_lapal.envs.door import DOOR_ARMS, door_controller_config
-from torchrl_lapal.trainers import evaluate_episodes, make_base_env, make_success_fn
+from torchrl_lapal.trainers import evaluate_episodes
 
 
 @pytest.fixture(scope="module")

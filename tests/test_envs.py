@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from torchrl_lapal.trainers import make_base_env
+from torchrl_lapal.envs import make_base_env
 
 
 def _actions(steps: int) -> torch.Tensor:

@@ -565,7 +565,7 @@ def test_diagnose_rejects_runs_it_cannot_read(tmp_path, config, message):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from diagnose import load_run
 
-    from torchrl_lapal.trainers.pipeline import save_checkpoint
+    from torchrl_lapal.data import save_checkpoint
 
     (tmp_path / "config.json").write_text(json.dumps(config))
     save_checkpoint(tmp_path / "checkpoint.pt", {"cvae": {}, "frames": 0})

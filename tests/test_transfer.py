@@ -13,11 +13,11 @@ from torchrl.data import Bounded
 
 from torchrl_lapal import ActionCVAE
 from torchrl_lapal.data import collect_demonstrations
+from torchrl_lapal.envs import make_base_env
 from torchrl_lapal.modules.sac import make_sac_actor
 from torchrl_lapal.trainers import (
     TRANSFER_ROWS,
     evaluate_episodes,
-    make_base_env,
     make_expert_policy,
     train_cvae,
     transfer_latent_policy,

@@ -27,13 +27,8 @@ import torch
 
 from torchrl_lapal import ActionCVAE
 from torchrl_lapal.data import collect_demonstrations
-from torchrl_lapal.trainers import (
-    evaluate_policy,
-    make_base_env,
-    make_expert_policy,
-    random_policy,
-    train_cvae,
-)
+from torchrl_lapal.envs import make_base_env
+from torchrl_lapal.trainers import evaluate_policy, make_expert_policy, random_policy, train_cvae
 
 torch.manual_seed(0)
 torch.set_num_threads(2)

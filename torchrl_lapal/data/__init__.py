@@ -1,5 +1,6 @@
-"""Expert data (demonstrations on disk, expert policy files) and fast replay sampling."""
+"""What persists on disk (demonstrations, policies, CVAEs, checkpoints, replay buffers) and fast replay sampling."""
 
+from torchrl_lapal.data.checkpoints import load_checkpoint, save_checkpoint
 from torchrl_lapal.data.demonstrations import (
     TRANSITION_KEYS,
     DemonstrationError,
@@ -9,6 +10,7 @@ from torchrl_lapal.data.demonstrations import (
     save_demonstrations,
 )
 from torchrl_lapal.data.policies import load_cvae, load_policy, save_cvae, save_policy
+from torchrl_lapal.data.replay_io import load_replay_buffer, restore_replay, save_replay_buffer
 from torchrl_lapal.data.sampling import UniformStorageSampler
 
 __all__ = [
@@ -17,10 +19,15 @@ __all__ = [
     "UniformStorageSampler",
     "collect_demonstrations",
     "episode_returns",
+    "load_checkpoint",
     "load_cvae",
     "load_demonstrations",
     "load_policy",
+    "load_replay_buffer",
+    "restore_replay",
+    "save_checkpoint",
     "save_cvae",
     "save_demonstrations",
     "save_policy",
+    "save_replay_buffer",
 ]

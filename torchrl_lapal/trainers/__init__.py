@@ -1,10 +1,18 @@
-"""Training pieces: the discriminator schedule/relabelling hook and pipeline helpers."""
+"""Training pieces: SAC step, discriminator schedule, run assembly, CVAE pre-training, evaluation, transfer."""
 
 from torchrl_lapal.trainers.adversarial import (
     AdversarialRewardUpdater,
     DiscriminatorHook,
     ImitationStep,
 )
+from torchrl_lapal.trainers.builder import (
+    LAPAL_MODES,
+    check_mode,
+    make_adversarial_updater,
+    make_expert_policy,
+    make_sac_loss,
+)
+from torchrl_lapal.trainers.cvae import train_cvae
 from torchrl_lapal.trainers.evaluation import (
     EpisodeStats,
     EvalCurve,
@@ -12,26 +20,7 @@ from torchrl_lapal.trainers.evaluation import (
     evaluate_policy,
     random_policy,
 )
-from torchrl_lapal.trainers.pipeline import (
-    LAPAL_MODES,
-    check_mode,
-    env_folder_name,
-    is_arm_reach,
-    load_checkpoint,
-    make_adversarial_updater,
-    make_base_env,
-    make_expert_policy,
-    make_logger,
-    make_sac_loss,
-    make_success_fn,
-    save_checkpoint,
-    train_cvae,
-)
-from torchrl_lapal.trainers.replay_io import (
-    load_replay_buffer,
-    restore_replay,
-    save_replay_buffer,
-)
+from torchrl_lapal.trainers.loggers import make_logger
 from torchrl_lapal.trainers.sac import SACUpdater
 from torchrl_lapal.trainers.transfer import (
     TRANSFER_ROWS,
@@ -51,22 +40,13 @@ __all__ = [
     "SACUpdater",
     "TransferResult",
     "check_mode",
-    "env_folder_name",
     "evaluate_episodes",
     "evaluate_policy",
-    "is_arm_reach",
-    "load_checkpoint",
-    "load_replay_buffer",
     "make_adversarial_updater",
-    "make_base_env",
     "make_expert_policy",
     "make_logger",
     "make_sac_loss",
-    "make_success_fn",
     "random_policy",
-    "restore_replay",
-    "save_checkpoint",
-    "save_replay_buffer",
     "train_behaviour_cloning",
     "train_cvae",
     "transfer_latent_policy",

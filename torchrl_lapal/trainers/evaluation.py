@@ -12,6 +12,8 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_lapal.envs.factory import SuccessFn
+
 __all__ = [
     "EpisodeStats",
     "EvalCurve",
@@ -19,9 +21,6 @@ __all__ = [
     "evaluate_policy",
     "random_policy",
 ]
-
-#: A per-step success test on a rollout: the ``("next", "observation")`` batch -> bool tensor.
-SuccessFn = Callable[[torch.Tensor], torch.Tensor]
 
 
 def random_policy(env: EnvBase) -> Callable[[TensorDictBase], TensorDictBase]:

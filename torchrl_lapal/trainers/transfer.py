@@ -39,15 +39,11 @@ from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.modules import MLP
 from tqdm.auto import tqdm
 
+from torchrl_lapal.envs.factory import SuccessFn
 from torchrl_lapal.envs.transforms import LatentActionTransform
 from torchrl_lapal.modules.cvae import ActionCVAE
-from torchrl_lapal.trainers.evaluation import (
-    EpisodeStats,
-    SuccessFn,
-    evaluate_episodes,
-    random_policy,
-)
-from torchrl_lapal.trainers.pipeline import train_cvae
+from torchrl_lapal.trainers.cvae import train_cvae
+from torchrl_lapal.trainers.evaluation import EpisodeStats, evaluate_episodes, random_policy
 
 __all__ = [
     "TRANSFER_ROWS",

@@ -1,142 +1,33 @@
-"""Building blocks of the LAPAL/GAIL pipeline: env and expert factories, CVAE pre-training, evaluation."""
+"""Assembling an imitation run: the expert, the generator's SAC loss and the discriminator side."""
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
-
-import gymnasium
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import Compose, DoubleToFloat, EnvBase, GymEnv, GymWrapper, TransformedEnv
+from torchrl.envs import Compose, EnvBase
 from torchrl.envs.transforms import Transform
-from torchrl.record.loggers import CSVLogger
-from tqdm.auto import tqdm
 
 from torchrl_lapal.data.policies import load_policy
 from torchrl_lapal.envs.arm_reach import ArmReachEnv, ArmReachExpert
-from torchrl_lapal.envs.door import door_opened, is_door
+from torchrl_lapal.envs.factory import is_arm_reach
 from torchrl_lapal.envs.transforms import DiscriminatorReward, LatentActionTransform
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.discriminator import Discriminator
-from torchrl_lapal.objectives.cvae import CVAELoss, gaussian_kl
 from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.objectives.sac import FastSACLoss
 from torchrl_lapal.objectives.task_aware import TaskAwareSACLoss
 from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater
-from torchrl_lapal.trainers.evaluation import SuccessFn
 
 __all__ = [
     "LAPAL_MODES",
     "check_mode",
-    "env_folder_name",
-    "is_arm_reach",
-    "load_checkpoint",
     "make_adversarial_updater",
-    "make_base_env",
     "make_expert_policy",
-    "make_logger",
     "make_sac_loss",
-    "make_success_fn",
-    "save_checkpoint",
-    "train_cvae",
 ]
-
-_ARM_REACH = re.compile(r"^ArmReach(?:-(\d+))?$")
-
-
-def is_arm_reach(env_name: str) -> bool:
-    """Whether ``env_name`` names the ``ArmReach`` task (``ArmReach`` or ``ArmReach-<N>``)."""
-    return _ARM_REACH.match(env_name) is not None
-
-
-def env_folder_name(env_name: str) -> str:
-    """Default folder name of an env's expert and demos: lower case, version suffix dropped.
-
-    Examples:
-        >>> env_folder_name("HalfCheetah-v5"), env_folder_name("Door-Sawyer-v0")
-        ('halfcheetah', 'door-sawyer')
-    """
-    return re.sub(r"-v\d+$", "", env_name).lower()
-
-
-class _DropInfo(gymnasium.Wrapper):
-    """A gymnasium env whose ``step`` and ``reset`` return empty info dicts."""
-
-    def step(self, action):
-        observation, reward, terminated, truncated, _ = self.env.step(action)
-        return observation, reward, terminated, truncated, {}
-
-    def reset(self, **kwargs):
-        observation, _ = self.env.reset(**kwargs)
-        return observation, {}
-
-
-def make_base_env(
-    env_name: str,
-    *,
-    num_envs: int = 1,
-    seed: int = 0,
-    device: str | torch.device = "cpu",
-    num_joints: int | None = None,
-    env_kwargs: dict | None = None,
-    keep_info: bool = False,
-) -> EnvBase:
-    """The env without LAPAL transforms: ``ArmReach[-N]`` (batched in torch) or a gymnasium id.
-
-    Gymnasium envs are wrapped with ``DoubleToFloat``; ``num_envs > 1`` steps them in
-    one gymnasium ``SyncVectorEnv`` behind TorchRL's ``GymWrapper`` (same-step
-    autoreset), the fastest way to run 8 MuJoCo envs on this 2-core machine among
-    ``SerialEnv``, ``ParallelEnv``, ``AsyncVectorEnv`` and a two-worker
-    ``MultiSyncCollector`` (``benchmarks/throughput/table.md``). Their sub-envs' info
-    dicts are dropped unless ``keep_info=True``: TorchRL's vector-env reader turns each
-    step's info into a TensorDict and writes every entry into the rollout (Humanoid-v5:
-    22 extra keys), which cost 14-25% of 8-env stepping here and nothing in this
-    package reads; the final observation of an autoreset episode is still read. ``ArmReach``
-    takes its joint count from ``ArmReach-<N>`` or ``num_joints`` (default 10).
-
-    Examples:
-        >>> make_base_env("ArmReach-3", num_envs=4).batch_size
-        torch.Size([4])
-    """
-    env_kwargs = dict(env_kwargs or {})
-    match = _ARM_REACH.match(env_name)
-    if match:
-        n = int(match.group(1)) if match.group(1) else (num_joints or 10)
-        return ArmReachEnv(n, batch_size=[num_envs], seed=seed, device=device, **env_kwargs)
-
-    if num_envs == 1:
-        env: EnvBase = TransformedEnv(
-            GymEnv(env_name, device=device, **env_kwargs), DoubleToFloat()
-        )
-    else:  # the fastest of the options measured by benchmarks/throughput.py (collection section)
-
-        def make_one():
-            one = gymnasium.make(env_name, **env_kwargs)
-            return one if keep_info else _DropInfo(one)
-
-        vec = gymnasium.vector.SyncVectorEnv(
-            [make_one] * num_envs,
-            autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP,  # what GymWrapper accepts
-        )
-        env = TransformedEnv(GymWrapper(vec, device=device), DoubleToFloat())
-    env.set_seed(seed)
-    return env
-
-
-def make_success_fn(env_name: str) -> SuccessFn | None:
-    """The per-step success test of ``env_name`` for :func:`evaluate_episodes`, ``None`` if it has none.
-
-    ``Door-<arm>-v0``: the door is open (:func:`~torchrl_lapal.envs.door_opened`).
-
-    Examples:
-        >>> make_success_fn("Door-Sawyer-v0").__name__, make_success_fn("ArmReach-3")
-        ('door_opened', None)
-    """
-    return door_opened if is_door(env_name) else None
 
 
 def make_expert_policy(
@@ -157,52 +48,6 @@ def make_expert_policy(
             f"env {env_name!r} has no built-in expert: pass expert_path=<file saved by save_policy>"
         )
     return load_policy(expert_path)
-
-
-def train_cvae(
-    cvae: ActionCVAE,
-    demos: TensorDictBase,
-    *,
-    iterations: int,
-    batch_size: int = 256,
-    lr: float = 3e-4,
-    beta: float = 1e-3,
-    observation_key="observation",
-    action_key="action",
-    progress: bool = True,
-) -> dict[str, float]:
-    """Pre-trains the CVAE on expert ``(observation, action)`` pairs (Algorithm 1, line 3).
-
-    Returns the final reconstruction MSE (per action dimension) and KL, measured
-    on the whole demonstration set with the deterministic encoder.
-    """
-    loss_fn = CVAELoss(cvae, beta=beta)
-    loss_fn.set_keys(observation=observation_key, action=action_key)
-    buffer = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(demos.shape[0]), batch_size=batch_size
-    )
-    buffer.extend(demos.select(observation_key, action_key))
-    optim = torch.optim.Adam(cvae.parameters(), lr=lr)
-    cvae.train()
-    bar = tqdm(range(iterations), desc="CVAE", disable=not progress, mininterval=1.0)
-    for it in bar:
-        out = loss_fn(buffer.sample())
-        loss = out["loss_reconstruction"] + out["loss_kl"]
-        optim.zero_grad(set_to_none=True)
-        loss.backward()
-        optim.step()
-        if it % 200 == 0:
-            bar.set_postfix(
-                mse=f"{float(out['reconstruction_mse']):.4f}", kl=f"{float(out['kl']):.2f}"
-            )
-    cvae.eval()
-    with torch.no_grad():
-        obs, act = demos[observation_key], demos[action_key].to(cvae.action_loc.dtype)
-        recon = cvae.decode(obs, cvae.encode(obs, act))
-        mse = float((recon - act).pow(2).mean())
-        mean, std = cvae.posterior(obs, act)
-        kl = float(gaussian_kl(mean, std).mean())
-    return {"reconstruction_mse": mse, "kl": kl}
 
 
 #: The two LAPAL modes: frozen CVAE, or encoder and decoder trained inside the game.
@@ -366,42 +211,3 @@ def make_adversarial_updater(
     updater.reward_action_key = reward_action_key
     updater.encode = encode
     return updater
-
-
-def save_checkpoint(path: str | Path, state: dict) -> None:
-    """Writes ``state`` (tensors, numbers, state dicts) atomically: a crash never leaves half a file."""
-    path = Path(path)
-    tmp = path.with_suffix(".tmp")
-    torch.save(state, tmp)
-    tmp.replace(path)
-
-
-def load_checkpoint(path: str | Path) -> dict:
-    """Reads a checkpoint written by :func:`save_checkpoint` with ``weights_only=True``."""
-    return torch.load(path, map_location="cpu", weights_only=True)
-
-
-def make_logger(
-    kind: str,
-    run_dir: str | Path,
-    name: str,
-    *,
-    wandb_mode: str = "offline",
-    config: dict | None = None,
-):
-    """TorchRL logger: ``csv`` (under ``run_dir/logs``), ``wandb`` (offline or online) or ``none``."""
-    if kind == "csv":
-        return CSVLogger(exp_name="logs", log_dir=str(run_dir))
-    if kind == "wandb":
-        from torchrl.record.loggers import WandbLogger
-
-        return WandbLogger(
-            exp_name=name,
-            save_dir=str(run_dir),
-            project="torchrl_lapal",
-            offline=wandb_mode == "offline",
-            config=config or {},
-        )
-    if kind == "none":
-        return None
-    raise ValueError(f"logger must be csv, wandb or none, got {kind!r}")

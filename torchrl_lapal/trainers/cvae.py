@@ -1,0 +1,59 @@
+"""CVAE pre-training on expert ``(observation, action)`` pairs (Algorithm 1, line 3)."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from tqdm.auto import tqdm
+
+from torchrl_lapal.modules.cvae import ActionCVAE
+from torchrl_lapal.objectives.cvae import CVAELoss, gaussian_kl
+
+__all__ = ["train_cvae"]
+
+
+def train_cvae(
+    cvae: ActionCVAE,
+    demos: TensorDictBase,
+    *,
+    iterations: int,
+    batch_size: int = 256,
+    lr: float = 3e-4,
+    beta: float = 1e-3,
+    observation_key="observation",
+    action_key="action",
+    progress: bool = True,
+) -> dict[str, float]:
+    """Pre-trains the CVAE on expert ``(observation, action)`` pairs (Algorithm 1, line 3).
+
+    Returns the final reconstruction MSE (per action dimension) and KL, measured
+    on the whole demonstration set with the deterministic encoder.
+    """
+    loss_fn = CVAELoss(cvae, beta=beta)
+    loss_fn.set_keys(observation=observation_key, action=action_key)
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(demos.shape[0]), batch_size=batch_size
+    )
+    buffer.extend(demos.select(observation_key, action_key))
+    optim = torch.optim.Adam(cvae.parameters(), lr=lr)
+    cvae.train()
+    bar = tqdm(range(iterations), desc="CVAE", disable=not progress, mininterval=1.0)
+    for it in bar:
+        out = loss_fn(buffer.sample())
+        loss = out["loss_reconstruction"] + out["loss_kl"]
+        optim.zero_grad(set_to_none=True)
+        loss.backward()
+        optim.step()
+        if it % 200 == 0:
+            bar.set_postfix(
+                mse=f"{float(out['reconstruction_mse']):.4f}", kl=f"{float(out['kl']):.2f}"
+            )
+    cvae.eval()
+    with torch.no_grad():
+        obs, act = demos[observation_key], demos[action_key].to(cvae.action_loc.dtype)
+        recon = cvae.decode(obs, cvae.encode(obs, act))
+        mse = float((recon - act).pow(2).mean())
+        mean, std = cvae.posterior(obs, act)
+        kl = float(gaussian_kl(mean, std).mean())
+    return {"reconstruction_mse": mse, "kl": kl}
