@@ -72,7 +72,7 @@ def test_missing_tensor_data(saved):
 def test_truncated_tensor_file(saved):
     target = next((saved / "data").rglob("action.memmap"))
     target.write_bytes(target.read_bytes()[:100])
-    with pytest.raises(DemonstrationError, match="'action'"):
+    with pytest.raises(DemonstrationError, match=r"action\.memmap: expected 128000 bytes"):
         load_demonstrations(saved)
 
 
@@ -316,3 +316,84 @@ def test_replay_buffer_reads_the_first_format(tmp_path):
     assert back[:6]["x"].tolist() == [6, 7, 2, 3, 4, 5]
     assert back.writer.state_dict()["_cursor"] == rb.writer.state_dict()["_cursor"]
     assert save_replay_buffer(back, folder)["kind"] == "snapshot"  # then the new format
+
+
+class _Payload:
+    """Unpickling this object writes a marker file: proof that loading ran code."""
+
+    marker = None
+
+    def __reduce__(self):
+        return (open, (str(self.marker), "w"))
+
+
+def _plant_pickle(folder, marker):
+    """Adds a pickled non-tensor entry to a TensorDict memmap folder, as tensordict writes it."""
+    from tensordict import NonTensorData
+
+    _Payload.marker = marker
+    evil = TensorDict({"a": torch.zeros(2)}, [2])
+    evil["payload"] = NonTensorData(_Payload(), batch_size=[2])
+    staging = folder.parent / "staging"
+    evil.memmap(staging)
+    shutil.copytree(staging / "payload", folder / "payload")
+    meta = json.loads((folder / "meta.json").read_text())
+    meta["payload"] = {"type": "NonTensorData"}
+    (folder / "meta.json").write_text(json.dumps(meta))
+    shutil.rmtree(staging)
+    assert (folder / "payload" / "other.pickle").is_file()
+
+
+def test_pickled_entries_in_demonstrations_are_refused_unread(saved, tmp_path):
+    marker = tmp_path / "code_ran"
+    _plant_pickle(saved / "data", marker)
+    with pytest.raises(DemonstrationError, match="non-tensor entries are refused"):
+        load_demonstrations(saved)
+    assert not marker.exists()
+    # The same folder through tensordict's own reader runs the payload: the hole is real.
+    TensorDict.load_memmap(saved / "data")
+    assert marker.exists()
+
+
+def test_pickled_entries_in_a_replay_segment_are_refused_unread(tmp_path):
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_lapal.data import load_replay_buffer, restore_replay, save_replay_buffer
+
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+    rb.extend(TensorDict({"x": torch.arange(4.0)}, [4]))
+    save_replay_buffer(rb, tmp_path / "replay", frames=4)
+    rb.extend(TensorDict({"x": torch.arange(3.0)}, [3]))
+    save_replay_buffer(rb, tmp_path / "replay", frames=7)  # writes a segment
+    meta = json.loads((tmp_path / "replay" / "meta.json").read_text())
+    marker = tmp_path / "code_ran"
+    for folder in ["data", *(s["dir"] for s in meta["segments"])]:  # snapshot, segments
+        _plant_pickle(tmp_path / "replay" / folder, marker)
+    fresh = TensorDictReplayBuffer(storage=LazyTensorStorage(10))
+    with pytest.raises(ValueError, match="non-tensor entries are refused"):
+        load_replay_buffer(fresh, tmp_path / "replay", frames=7)
+    assert len(fresh) == 0 and not marker.exists()
+    with pytest.warns(UserWarning, match="not restored"):
+        assert restore_replay(fresh, tmp_path / "replay", frames=7) == 0
+    assert not marker.exists()
+
+
+def test_tensor_folder_reader_refuses_foreign_types_and_stray_files(tmp_path):
+    from torchrl_lapal.data import UnsafeFolderError, load_tensor_folder
+
+    td = TensorDict({"a": torch.arange(6.0).reshape(3, 2)}, [3])
+    td.memmap(tmp_path / "td")
+    assert torch.equal(load_tensor_folder(tmp_path / "td")["a"], td["a"])
+    meta = json.loads((tmp_path / "td" / "meta.json").read_text())
+    (tmp_path / "td" / "meta.json").write_text(json.dumps({**meta, "_type": "<class 'os.system'>"}))
+    with pytest.raises(UnsafeFolderError, match="not a plain TensorDict"):
+        load_tensor_folder(tmp_path / "td")
+    (tmp_path / "td" / "meta.json").write_text(json.dumps(meta))
+    (tmp_path / "td" / "extra.pickle").write_bytes(b"\x80\x04N.")
+    with pytest.raises(UnsafeFolderError, match="unexpected files"):
+        load_tensor_folder(tmp_path / "td")
+    (tmp_path / "td" / "extra.pickle").unlink()
+    with open(tmp_path / "td" / "a.memmap", "r+b") as f:
+        f.truncate(8)
+    with pytest.raises(UnsafeFolderError, match="expected 24 bytes"):
+        load_tensor_folder(tmp_path / "td")

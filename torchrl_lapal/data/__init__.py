@@ -9,6 +9,7 @@ from torchrl_lapal.data.demonstrations import (
     load_demonstrations,
     save_demonstrations,
 )
+from torchrl_lapal.data.memmap import UnsafeFolderError, load_tensor_folder
 from torchrl_lapal.data.policies import load_cvae, load_policy, save_cvae, save_policy
 from torchrl_lapal.data.replay_io import load_replay_buffer, restore_replay, save_replay_buffer
 from torchrl_lapal.data.sampling import UniformStorageSampler
@@ -17,6 +18,7 @@ __all__ = [
     "TRANSITION_KEYS",
     "DemonstrationError",
     "UniformStorageSampler",
+    "UnsafeFolderError",
     "collect_demonstrations",
     "episode_returns",
     "load_checkpoint",
@@ -24,6 +26,7 @@ __all__ = [
     "load_demonstrations",
     "load_policy",
     "load_replay_buffer",
+    "load_tensor_folder",
     "restore_replay",
     "save_checkpoint",
     "save_cvae",

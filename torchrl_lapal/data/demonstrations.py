@@ -13,6 +13,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_lapal.data.memmap import load_tensor_folder
+
 __all__ = [
     "DemonstrationError",
     "collect_demonstrations",
@@ -163,7 +165,8 @@ def load_demonstrations(
     key is absent, shapes or dtypes disagree (with each other, with the metadata,
     or with ``observation_dim``/``action_dim``), any value is NaN or infinite, or
     a tensor does not match the SHA-256 recorded at save time (truncated or
-    modified file).
+    modified file), or the folder holds anything but plain tensors (non-tensor
+    entries are pickles, and reading them could run code: they are refused unread).
 
     Examples:
         >>> load_demonstrations("/nonexistent/demos")
@@ -185,7 +188,7 @@ def load_demonstrations(
             f"(this version reads {FORMAT_VERSION})"
         )
     try:
-        demos = TensorDict.load_memmap(path / _DATA)
+        demos = load_tensor_folder(path / _DATA)
     except Exception as err:
         raise DemonstrationError(
             f"{path}: tensor data could not be read ({type(err).__name__}: {err})"

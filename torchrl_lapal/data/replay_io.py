@@ -29,7 +29,8 @@ import warnings
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
+
+from torchrl_lapal.data.memmap import load_tensor_folder
 
 _TOKEN = "_lapal_replay_token"  # ties a buffer object to the folder it was saved to or loaded from
 _SNAPSHOT = "data"  # the snapshot's folder inside ``path`` (the only one in the first format)
@@ -235,10 +236,10 @@ def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -
         )
     try:
         if (path / _SNAPSHOT).exists():
-            replay.extend(TensorDict.load_memmap(path / _SNAPSHOT).clone())
+            replay.extend(load_tensor_folder(path / _SNAPSHOT))
         replay.writer.load_state_dict(meta.get("snapshot_writer", meta["writer"]))
         for seg in meta.get("segments", []):
-            replay.extend(TensorDict.load_memmap(path / seg["dir"]).clone())
+            replay.extend(load_tensor_folder(path / seg["dir"]))
         if len(replay) != meta["length"]:
             raise ValueError(f"{len(replay)} rows read, {meta['length']} saved")
     except (OSError, ValueError, KeyError, RuntimeError) as err:
