@@ -71,12 +71,12 @@ from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import DoubleToFloat, GymEnv, GymWrapper, ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.objectives import SACLoss
 
-from torchrl_lapal import ActionCVAE, Discriminator, LatentActionTransform
+from torchrl_lapal import LatentActionTransform
 from torchrl_lapal.data import TRANSITION_KEYS, UniformStorageSampler
 from torchrl_lapal.envs import make_base_env
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.objectives import FastSACLoss
-from torchrl_lapal.trainers import ImitationStep, SACUpdater, make_adversarial_updater
+from torchrl_lapal.trainers import ImitationStep, SACUpdater, build_imitation, get_algorithm
 from torchrl_lapal.utils import MATMUL_PRECISIONS, set_matmul_precision
 
 DIMS = {"HalfCheetah-v5": (17, 6), "Humanoid-v5": (348, 17)}
@@ -148,58 +148,38 @@ def imitation_step(
     cpp_wrapper: bool | None = None,
     compile_discriminator: bool | None = None,
 ) -> tuple[ImitationStep, TensorDictReplayBuffer, Callable]:
-    """The LAPAL/GAIL step exactly as ``examples/lapal_sac.py`` wires it (paper schedule).
+    """The LAPAL/GAIL step as :func:`~torchrl_lapal.trainers.build_imitation` builds it,
+    on the paper's schedule (discriminator lr 3e-5, one update per 256 frames), with
+    random demonstrations and an untrained CVAE (speed does not depend on the weights).
 
-    ``compile_discriminator`` defaults to ``compile`` (as the example wires it).
+    ``compile_discriminator=False`` runs the discriminator update eagerly beside a
+    compiled SAC step (default: as ``compile``).
     """
-    lapal = algo == "lapal"
-    policy_dim = LATENT_DIM if lapal else act_dim
-    loss = make_loss(obs_dim, policy_dim, fast=True, cells=cells)
-    device = RUN["device"]
-    cvae = None
-    if lapal:
-        cvae = ActionCVAE(obs_dim, act_dim, latent_dim=LATENT_DIM).to(device).requires_grad_(False)
     demos = TensorDict(
         observation=torch.randn(demos_n, obs_dim),
         action=torch.rand(demos_n, act_dim) * 2 - 1,
         batch_size=[demos_n],
     )
-    updater = make_adversarial_updater(
-        Discriminator(obs_dim, policy_dim).to(device),
+    run = build_imitation(
+        get_algorithm(algo),
         demos,
-        cvae=cvae,
-        lr=3e-5,
-        update_every_frames=DISC_EVERY_FRAMES,
-        device=device,
-        compile=compile if compile_discriminator is None else compile_discriminator,
-        compile_mode=RUN["compile_mode"],
-        cpp_wrapper=cpp_wrapper,
-    )
-    sac_step = SACUpdater(
-        loss,
+        Bounded(-1.0, 1.0, shape=(act_dim,), device=RUN["device"]),
+        latent_dim=LATENT_DIM,
+        cvae_iterations=0,
+        actor_cells=cells,
+        critic_cells=cells,
+        disc_lr=3e-5,
+        disc_every_frames=DISC_EVERY_FRAMES,
         compile=compile,
-        reward_fn=updater.reward_model.reward,
-        reward_keys=("observation", updater.reward_action_key),
+        compile_discriminator=compile_discriminator,
         compile_mode=RUN["compile_mode"],
         cpp_wrapper=cpp_wrapper,
+        device=RUN["device"],
+        progress=False,
     )
-    replay = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(1_000_000, device=device), batch_size=256
-    )
-    keys = STORED_KEYS + ([("next", "env_action"), "latent_action"] if lapal else [])
-
-    def store(data: TensorDict) -> None:
-        if updater.encode is not None:
-            data = updater.encode(data)
-        replay.extend(data.select(*keys))
-
     if buffer_data is not None:
-        store(buffer_data)
-    return (
-        ImitationStep(sac_step, UniformStorageSampler(replay, 256).sample, updater),
-        replay,
-        store,
-    )
+        run.store(buffer_data)
+    return run.step, run.replay, run.store
 
 
 def sb3_model(obs_dim: int, act_dim: int, cells: tuple[int, ...], env=None):

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -32,15 +31,9 @@ from pathlib import Path
 
 import torch
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import TransformedEnv
-from torchrl.objectives import SACLoss
 from tqdm.auto import tqdm
 
-from torchrl_lapal import ActionCVAE, Discriminator, LatentActionTransform
 from torchrl_lapal.data import (
-    TRANSITION_KEYS,
-    UniformStorageSampler,
     collect_demonstrations,
     episode_returns,
     load_checkpoint,
@@ -53,23 +46,47 @@ from torchrl_lapal.data import (
     save_replay_buffer,
 )
 from torchrl_lapal.envs import is_arm_reach, make_base_env, make_success_fn
-from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.trainers import (
     EvalCurve,
-    ImitationStep,
-    SACUpdater,
-    check_mode,
+    build_imitation,
     evaluate_episodes,
     evaluate_policy,
-    make_adversarial_updater,
+    get_algorithm,
     make_expert_policy,
     make_logger,
-    make_sac_loss,
     random_policy,
-    train_cvae,
 )
 from torchrl_lapal.utils import option, run_cli, set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
+
+#: The Config fields that go to build_imitation under the same names.
+BUILD_OPTIONS = (
+    "latent_dim",
+    "cvae_iterations",
+    "cvae_beta",
+    "cvae_lr",
+    "actor_cells",
+    "critic_cells",
+    "sac_loss",
+    "alpha_init",
+    "gamma",
+    "tau",
+    "lr",
+    "decoder_lr",
+    "encoder_lr",
+    "consistency_weight",
+    "disc_lr",
+    "disc_every_frames",
+    "reward_form",
+    "gradient_penalty",
+    "spectral_norm",
+    "env_reward",
+    "batch_size",
+    "buffer_size",
+    "utd",
+    "compile_mode",
+    "device",
+)
 
 
 @dataclass
@@ -162,19 +179,14 @@ class Config:
 
 
 def main(cfg: Config) -> dict:
-    if cfg.algo not in ("lapal", "gail"):
-        raise ValueError(f"algo must be 'lapal' or 'gail', got {cfg.algo!r}")
-    check_mode(cfg.mode)
-    task_aware = cfg.algo == "lapal" and cfg.mode == "task_aware"
-    if cfg.algo == "gail" and cfg.mode != "task_agnostic":
-        raise ValueError("mode applies to algo=lapal only (GAIL has no latent space)")
-    if task_aware and cfg.sac_loss != "fast":
+    algorithm = get_algorithm(cfg.algo, cfg.mode)  # the one place the variant is decided
+    if algorithm.trains_cvae and cfg.sac_loss != "fast":
         raise ValueError("mode=task_aware needs sac_loss=fast (TaskAwareSACLoss)")
-    label = "lapal_task_aware" if task_aware else cfg.algo
-    if cfg.env_reward:  # the oracle diagnostic: SAC on the env's reward, in env or latent actions
-        label = "sac_env_reward" if cfg.algo == "gail" else f"{label}_env_reward"
     if cfg.sac_loss not in ("fast", "torchrl"):
         raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {cfg.sac_loss!r}")
+    label = algorithm.label
+    if cfg.env_reward:  # the oracle diagnostic: SAC on the env's reward, in env or latent actions
+        label = "sac_env_reward" if cfg.algo == "gail" else f"{label}_env_reward"
     compile_flags = {"auto": "auto", "true": True, "false": False}
     if str(cfg.compile).lower() not in compile_flags:
         raise ValueError(f"compile must be auto, true or false, got {cfg.compile!r}")
@@ -253,138 +265,40 @@ def main(cfg: Config) -> dict:
         f"random {curve.random_return:.2f}"
     )
 
-    # ---- latent action space (LAPAL): pre-train the CVAE (then freeze it, task-agnostic) --
-    cvae = None
+    # ---- the imitation run: CVAE (LAPAL), SAC, discriminator, replay ------------------
     # A resumed run draws new episodes: its collection env is seeded past the first run's.
-    collect_env = make_base_env(
+    collect_base = make_base_env(
         cfg.env, num_envs=cfg.num_envs, seed=cfg.seed + start_frames, **env_kw
     )
-    eval_env = eval_base
-    if cfg.algo == "lapal":
-        bounds = (
-            action_spec.space.low.reshape(-1, action_spec.shape[-1])[0],
-            action_spec.space.high.reshape(-1, action_spec.shape[-1])[0],
-        )
-        cvae = ActionCVAE(
-            obs_dim,
-            action_spec.shape[-1],
-            latent_dim=cfg.latent_dim,
-            action_low=bounds[0],
-            action_high=bounds[1],
-        ).to(cfg.device)
-        if ckpt is not None:
-            cvae.load_state_dict(ckpt["cvae"])
-        else:
-            metrics = train_cvae(
-                cvae,
-                demos,
-                iterations=cfg.cvae_iterations,
-                batch_size=cfg.batch_size,
-                lr=cfg.cvae_lr,
-                beta=cfg.cvae_beta,
-                progress=cfg.progress,
-            )
-            log(logger, {f"cvae/{k}": v for k, v in metrics.items()}, 0)
-            print(f"[{name}] CVAE reconstruction MSE {metrics['reconstruction_mse']:.5f}")
-        cvae.eval().requires_grad_(task_aware)
-        collect_env = TransformedEnv(collect_env, LatentActionTransform(cvae))
-        eval_env = TransformedEnv(eval_base, LatentActionTransform(cvae))
-    policy_spec = collect_env.action_spec[(0,) * (collect_env.action_spec.ndim - 1)]
-
-    # ---- SAC in the (latent) action space, discriminator and relabelling ------------------
-    actor = make_sac_actor(obs_dim, policy_spec, num_cells=cfg.actor_cells).to(cfg.device)
-    # Task-aware: the critic reads env actions (the decoder moves; see TaskAwareSACLoss).
-    critic_action_dim = action_spec.shape[-1] if task_aware else policy_spec.shape[-1]
-    critic = make_sac_critic(obs_dim, critic_action_dim, num_cells=cfg.critic_cells).to(cfg.device)
-    fast = cfg.sac_loss == "fast"
-    sac_kw = {"num_qvalue_nets": 2, "alpha_init": cfg.alpha_init, "action_spec": policy_spec}
-    if fast:
-        sac = make_sac_loss(
-            actor,
-            critic,
-            cvae=cvae,
-            mode=cfg.mode,
-            consistency_weight=cfg.consistency_weight,
-            **sac_kw,
-        )
-    else:
-        sac = SACLoss(actor, critic, **sac_kw)
-    sac.make_value_estimator(gamma=cfg.gamma)
-    disc = Discriminator(
-        obs_dim,
-        cfg.latent_dim if cvae is not None else policy_spec.shape[-1],
-        spectral_norm=cfg.spectral_norm,
-    ).to(cfg.device)
-    compile_flag = compile_flags[str(cfg.compile).lower()] if fast else False
-    # The compiled discriminator update covers neither a gradient penalty nor spectral norm:
-    # with those, compile=true still compiles the SAC step and runs the discriminator eagerly.
-    disc_compile = compile_flag
-    if compile_flag is True and (cfg.gradient_penalty > 0 or cfg.spectral_norm):
-        disc_compile = "auto"
-    updater = make_adversarial_updater(
-        disc,
+    run_parts = build_imitation(
+        algorithm,
         demos,
-        cvae=cvae,
-        mode=cfg.mode,
-        encoder_lr=cfg.encoder_lr,
-        consistency_weight=cfg.consistency_weight,
-        consistency_beta=cfg.cvae_beta,
-        reward_form=cfg.reward_form,
-        lr=cfg.disc_lr,
-        update_every_frames=cfg.disc_every_frames,
-        batch_size=cfg.batch_size,
-        gradient_penalty=cfg.gradient_penalty,
-        # Called once per SAC update: enough updates per call to keep up at low UTD.
-        max_updates_per_call=max(1, math.ceil(1 / (cfg.utd * cfg.disc_every_frames))),
-        device=cfg.device,
-        compile=disc_compile,
-        compile_mode=cfg.compile_mode,
+        action_spec,
+        cvae_state=ckpt.get("cvae") if ckpt is not None else None,
+        progress=cfg.progress,
+        compile=compile_flags[str(cfg.compile).lower()],
+        **{name: getattr(cfg, name) for name in BUILD_OPTIONS},
     )
-    # Fast path: the current discriminator's reward is computed inside the (compiled) SAC
-    # step; the frozen encoder's latent of each transition is computed once, at collection.
-    relabel_inside = fast and not cfg.env_reward
-    lr: float | dict[str, float] = cfg.lr
-    if task_aware:  # the decoder is a fourth parameter group of the generator step
-        lr = {"actor": cfg.lr, "critic": cfg.lr, "alpha": cfg.lr}
-        lr["decoder"] = cfg.lr if cfg.decoder_lr is None else cfg.decoder_lr
-    sac_step = SACUpdater(
-        sac,
-        lr=lr,
-        tau=cfg.tau,
-        compile=compile_flag,
-        compile_mode=cfg.compile_mode,
-        reward_fn=updater.reward_model.reward if relabel_inside else None,
-        reward_keys=("observation", updater.reward_action_key),
+    if run_parts.cvae_metrics:
+        log(logger, {f"cvae/{k}": v for k, v in run_parts.cvae_metrics.items()}, 0)
+        print(
+            f"[{name}] CVAE reconstruction MSE {run_parts.cvae_metrics['reconstruction_mse']:.5f}"
+        )
+    actor, cvae, updater, sac_step = (
+        run_parts.actor,
+        run_parts.cvae,
+        run_parts.adversarial,
+        run_parts.sac_step,
     )
+    collect_env = run_parts.wrap_env(collect_base)
+    eval_env = run_parts.wrap_env(eval_base)
     frames = start_frames
     if ckpt is not None:
-        sac.load_state_dict(ckpt["sac"])
-        sac_step.load_state_dict(
-            {"optimizer": ckpt["sac_optimizer"], "num_updates": ckpt["sac_updates"]}
-        )
-        disc.load_state_dict(ckpt["discriminator"])
-        updater.load_state_dict(ckpt["discriminator_updater"])
+        run_parts.load_state_dict(ckpt)
         torch.set_rng_state(ckpt["torch_rng"])
         curve.restore(frames)
         print(f"[{name}] resumed at {frames} env frames, {sac_step.num_updates} SAC updates")
-    replay = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
-    )
-    # Only what the updates read is stored (a shorter gather per sample).
-    stored_keys = list(TRANSITION_KEYS)
-    if cvae is not None:
-        stored_keys.append(("next", "env_action"))
-    if updater.encode is not None:
-        stored_keys.append("latent_action")
-    step = ImitationStep(
-        sac_step,
-        UniformStorageSampler(replay, cfg.batch_size).sample if fast else replay.sample,
-        None if cfg.env_reward else updater,
-        # Task-aware: expert pairs for the decoder's consistency term.
-        expert_sample=updater.expert_buffer.sample
-        if task_aware and cfg.consistency_weight > 0
-        else None,
-    )
+    replay, step = run_parts.replay, run_parts.step
     learning_starts = frames + cfg.init_random_frames
     if ckpt is not None and restore_replay(replay, run / "replay", frames, name):
         learning_starts = frames
@@ -424,10 +338,7 @@ def main(cfg: Config) -> dict:
     t_train, updates_at_start, update_credit = time.time(), sac_step.num_updates, 0.0
     losses, stopped_by_time = None, False
     for data in collector if collector is not None else ():
-        data = data.reshape(-1)
-        if updater.encode is not None:  # task-agnostic: encode each transition once
-            data = updater.encode(data)
-        replay.extend(data.select(*stored_keys))
+        run_parts.store(data)  # task-agnostic: each transition's latent is encoded once, here
         frames += data.numel()
         bar.update(data.numel())
         if frames >= learning_starts:
@@ -461,16 +372,11 @@ def main(cfg: Config) -> dict:
                 run / "checkpoint.pt",
                 {
                     "frames": frames,
-                    "sac": sac.state_dict(),
-                    "sac_optimizer": sac_step.optimizer.state_dict(),
-                    "sac_updates": sac_step.num_updates,
-                    "discriminator": disc.state_dict(),
-                    "discriminator_updater": updater.state_dict(),
+                    **run_parts.state_dict(),
                     "torch_rng": torch.get_rng_state(),
                     "wall_s": run_seconds(),
                     "expert_return": curve.expert_return,
                     "random_return": curve.random_return,
-                    **({"cvae": cvae.state_dict()} if cvae is not None else {}),
                 },
             )
             if cfg.save_replay:

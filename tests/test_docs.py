@@ -26,7 +26,14 @@ PUBLIC_MODULES = [
     "torchrl_lapal.utils",
 ]
 # Constants carry no docstring of their own; they are documented where they are defined.
-CONSTANTS = {"REWARD_FORMS", "TRANSITION_KEYS", "LAPAL_MODES", "TRANSFER_ROWS", "SuccessFn"}
+CONSTANTS = {
+    "REWARD_FORMS",
+    "TRANSITION_KEYS",
+    "LAPAL_MODES",
+    "TRANSFER_ROWS",
+    "SuccessFn",
+    "ALGORITHMS",
+}
 
 
 def _documented() -> set[str]:

@@ -14,6 +14,7 @@ from torchrl.data import ReplayBuffer
 from torchrl.envs.transforms import Transform
 from torchrl.trainers import TrainerHookBase
 
+from torchrl_lapal.envs.transforms import DiscriminatorReward
 from torchrl_lapal.modules.functional import has_hooks
 from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.trainers.compiled import (
@@ -98,6 +99,15 @@ class AdversarialRewardUpdater(CompiledStep):
             Defaults to ``None`` (on when the parameters are on the CPU).
         decompose_tanh (bool, optional): as for :class:`~torchrl_lapal.trainers.SACUpdater`.
             Defaults to ``True``.
+        reward_model (DiscriminatorReward, optional): the reward a fast loop computes
+            inside its SAC step (``updater.reward_model.reward``). Defaults to
+            ``reward_transform`` when that is a ``DiscriminatorReward``, else ``None``.
+        encode (Transform, optional): the frozen encoder's transform that writes each
+            collected transition's latent action (task-agnostic LAPAL), or ``None``.
+
+    Attributes:
+        reward_action_key: the agent action key the discriminator and the reward read
+            (``agent_action_key``).
 
     Examples:
         >>> import torch
@@ -137,6 +147,8 @@ class AdversarialRewardUpdater(CompiledStep):
         compile_mode: str | None = None,
         cpp_wrapper: bool | None = None,
         decompose_tanh: bool = True,
+        reward_model: DiscriminatorReward | None = None,
+        encode: Transform | None = None,
     ) -> None:
         if compile not in (True, False, "auto"):
             raise ValueError(f"compile must be True, False or 'auto', got {compile!r}")
@@ -153,10 +165,12 @@ class AdversarialRewardUpdater(CompiledStep):
         self.max_updates_per_call = max_updates_per_call
         self.num_updates = 0
         self.last_metrics: TensorDictBase | None = None
-        # Set by make_adversarial_updater for fast loops (see its docstring).
-        self.reward_model: Any = None
-        self.reward_action_key: NestedKey | None = None
-        self.encode: Transform | None = None
+        if reward_model is None and isinstance(reward_transform, DiscriminatorReward):
+            reward_model = reward_transform
+        #: The :class:`DiscriminatorReward` whose ``reward`` a compiled SAC step computes.
+        self.reward_model = reward_model
+        #: Writes the frozen encoder's ``"latent_action"`` into collected data (or ``None``).
+        self.encode = encode
         self._params = [p for g in optimizer.param_groups for p in g["params"]]
         self._terms = _LossTerms(loss)
         names = {id(p): name for name, p in self._terms.named_parameters()}
@@ -178,6 +192,10 @@ class AdversarialRewardUpdater(CompiledStep):
             decompose_tanh=decompose_tanh,
             device=None if first is None else first.device,
         )
+
+    @property
+    def reward_action_key(self) -> NestedKey:
+        return self.agent_keys[1]
 
     _step_name = "the discriminator update"
     _warn_stacklevel = 5  # _run_compiled < update < maybe_update < __call__ < caller

@@ -2,28 +2,47 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import Compose, EnvBase
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer, TensorSpec
+from torchrl.envs import Compose, EnvBase, TransformedEnv
 from torchrl.envs.transforms import Transform
+from torchrl.modules import ProbabilisticActor
+from torchrl.objectives import SACLoss
 
+from torchrl_lapal.data.demonstrations import TRANSITION_KEYS
 from torchrl_lapal.data.policies import load_policy
+from torchrl_lapal.data.sampling import UniformStorageSampler
 from torchrl_lapal.envs.arm_reach import ArmReachEnv, ArmReachExpert
 from torchrl_lapal.envs.factory import is_arm_reach
 from torchrl_lapal.envs.transforms import DiscriminatorReward, LatentActionTransform
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.discriminator import Discriminator
+from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.objectives.sac import FastSACLoss
 from torchrl_lapal.objectives.task_aware import TaskAwareSACLoss
-from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater
+from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater, ImitationStep
+from torchrl_lapal.trainers.cvae import train_cvae
+from torchrl_lapal.trainers.sac import SACUpdater
 
 __all__ = [
+    "ALGORITHMS",
+    "GAIL",
     "LAPAL_MODES",
+    "ImitationAlgorithm",
+    "ImitationRun",
+    "TaskAgnosticLAPAL",
+    "TaskAwareLAPAL",
+    "build_imitation",
     "check_mode",
+    "get_algorithm",
     "make_adversarial_updater",
     "make_expert_policy",
     "make_sac_loss",
@@ -144,7 +163,7 @@ def make_adversarial_updater(
       ``consistency_beta``; see :class:`DiscriminatorLoss`), and every reward
       encodes the sampled env action with the current encoder.
 
-    For fast loops the returned updater also carries ``reward_model`` (the
+    For fast loops the returned updater carries ``reward_model`` (the
     :class:`DiscriminatorReward`, whose :meth:`~DiscriminatorReward.reward` a
     :class:`~torchrl_lapal.trainers.SACUpdater` can compute inside its compiled step),
     ``reward_action_key`` (the action key that reward reads: ``"latent_action"`` for
@@ -206,8 +225,357 @@ def make_adversarial_updater(
         compile=compile,
         compile_mode=compile_mode,
         cpp_wrapper=cpp_wrapper,
+        reward_model=reward_model,
+        encode=encode,
     )
-    updater.reward_model = reward_model
-    updater.reward_action_key = reward_action_key
-    updater.encode = encode
     return updater
+
+
+class ImitationAlgorithm:
+    """One adversarial imitation variant: what it trains and where its pieces read and write.
+
+    The base class is GAIL (no latent space: the policy acts in env actions, the
+    discriminator reads them). A variant is one subclass; :func:`build_imitation`
+    assembles any of them, so the mode is decided here, once.
+    """
+
+    #: Name in run folders and results (``<env>__<label>__<seed>``).
+    label = "gail"
+    #: Whether the policy acts in a CVAE's latent space.
+    uses_cvae = False
+    #: The ``mode`` of :func:`make_sac_loss` and :func:`make_adversarial_updater`.
+    mode = "task_agnostic"
+
+    @property
+    def trains_cvae(self) -> bool:
+        """Whether the encoder and decoder keep training inside the game (task-aware)."""
+        return self.uses_cvae and self.mode == "task_aware"
+
+    def critic_action_dim(self, action_dim: int, latent_dim: int) -> int:
+        """Width of the action the critic reads."""
+        return latent_dim if self.uses_cvae and not self.trains_cvae else action_dim
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class GAIL(ImitationAlgorithm):
+    """GAIL with SAC: discriminator on ``(observation, env action)``."""
+
+
+class TaskAgnosticLAPAL(ImitationAlgorithm):
+    """LAPAL with a frozen CVAE: latent policy, critic and discriminator on latent actions."""
+
+    label = "lapal"
+    uses_cvae = True
+
+
+class TaskAwareLAPAL(ImitationAlgorithm):
+    """LAPAL whose encoder trains with the discriminator and decoder with the policy."""
+
+    label = "lapal_task_aware"
+    uses_cvae = True
+    mode = "task_aware"
+
+
+#: The variants by ``(algo, mode)`` as ``examples/lapal_sac.py`` names them.
+ALGORITHMS: dict[tuple[str, str], type[ImitationAlgorithm]] = {
+    ("gail", "task_agnostic"): GAIL,
+    ("lapal", "task_agnostic"): TaskAgnosticLAPAL,
+    ("lapal", "task_aware"): TaskAwareLAPAL,
+}
+
+
+def get_algorithm(algo: str, mode: str = "task_agnostic") -> ImitationAlgorithm:
+    """The variant named by ``algo`` (``lapal`` or ``gail``) and LAPAL's ``mode``.
+
+    Examples:
+        >>> get_algorithm("lapal", "task_aware").label
+        'lapal_task_aware'
+        >>> get_algorithm("gail", "task_aware")
+        Traceback (most recent call last):
+        ...
+        ValueError: mode applies to algo=lapal only (GAIL has no latent space)
+    """
+    if algo not in ("lapal", "gail"):
+        raise ValueError(f"algo must be 'lapal' or 'gail', got {algo!r}")
+    check_mode(mode)
+    if algo == "gail" and mode != "task_agnostic":
+        raise ValueError("mode applies to algo=lapal only (GAIL has no latent space)")
+    return ALGORITHMS[algo, mode]()
+
+
+@dataclass
+class ImitationRun:
+    """Every learning piece of a GAIL or LAPAL run, complete as built by :func:`build_imitation`.
+
+    Attributes:
+        algorithm: the variant.
+        cvae: the action CVAE (``None`` for GAIL), pre-trained or restored.
+        actor, critic: the SAC networks (the actor acts in :attr:`policy_spec`).
+        loss: the generator's SAC loss (``FastSACLoss``, ``TaskAwareSACLoss`` or TorchRL's ``SACLoss``).
+        sac_step: the SAC update, relabelling batches with the current discriminator
+            inside its (compiled) step on the fast path.
+        discriminator, adversarial: the discriminator and its update schedule/relabelling.
+        replay: the agent replay buffer; :meth:`store` fills it.
+        step: sample -> discriminator schedule -> relabel -> SAC update.
+        stored_keys: the transition entries :meth:`store` keeps.
+        cvae_metrics: the CVAE's final reconstruction MSE and KL (empty when restored or GAIL).
+    """
+
+    algorithm: ImitationAlgorithm
+    cvae: ActionCVAE | None
+    actor: ProbabilisticActor
+    critic: TensorDictModule
+    loss: SACLoss
+    discriminator: Discriminator
+    adversarial: AdversarialRewardUpdater
+    sac_step: SACUpdater
+    replay: TensorDictReplayBuffer
+    step: ImitationStep
+    stored_keys: list
+    policy_spec: TensorSpec
+    cvae_metrics: dict = field(default_factory=dict)
+
+    def env_transform(self) -> LatentActionTransform | None:
+        """The transform that decodes the policy's latent actions on an env (``None``: GAIL)."""
+        return LatentActionTransform(self.cvae) if self.cvae is not None else None
+
+    def wrap_env(self, env: EnvBase) -> EnvBase:
+        """``env`` as the policy sees it: behind :meth:`env_transform` for LAPAL."""
+        transform = self.env_transform()
+        return env if transform is None else TransformedEnv(env, transform)
+
+    def store(self, data: TensorDictBase) -> None:
+        """Adds collected transitions to :attr:`replay` (encoded once, task-agnostic LAPAL)."""
+        data = data.reshape(-1)
+        if self.adversarial.encode is not None:
+            data = self.adversarial.encode(data)
+        self.replay.extend(data.select(*self.stored_keys))
+
+    def state_dict(self) -> dict:
+        """The learning state a checkpoint keeps (networks, optimisers, update counters)."""
+        return {
+            "sac": self.loss.state_dict(),
+            "sac_optimizer": self.sac_step.optimizer.state_dict(),
+            "sac_updates": self.sac_step.num_updates,
+            "discriminator": self.discriminator.state_dict(),
+            "discriminator_updater": self.adversarial.state_dict(),
+            **({"cvae": self.cvae.state_dict()} if self.cvae is not None else {}),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restores :meth:`state_dict` (the CVAE is restored by :func:`build_imitation`)."""
+        self.loss.load_state_dict(state["sac"])
+        self.sac_step.load_state_dict(
+            {"optimizer": state["sac_optimizer"], "num_updates": state["sac_updates"]}
+        )
+        self.discriminator.load_state_dict(state["discriminator"])
+        self.adversarial.load_state_dict(state["discriminator_updater"])
+
+
+def build_imitation(
+    algorithm: ImitationAlgorithm,
+    demos: TensorDictBase,
+    action_spec: TensorSpec,
+    *,
+    latent_dim: int = 4,
+    cvae_iterations: int = 4_000,
+    cvae_beta: float = 1e-3,
+    cvae_lr: float = 3e-4,
+    cvae_state: dict | None = None,
+    actor_cells: Sequence[int] = (256, 256, 256),
+    critic_cells: Sequence[int] = (256, 256),
+    sac_loss: str = "fast",
+    alpha_init: float = 0.05,
+    gamma: float = 0.99,
+    tau: float = 0.005,
+    lr: float = 3e-4,
+    decoder_lr: float | None = None,
+    encoder_lr: float | None = None,
+    consistency_weight: float = 1.0,
+    disc_lr: float = 3e-4,
+    disc_every_frames: int = 4,
+    reward_form: str = "log_d",
+    gradient_penalty: float = 0.0,
+    spectral_norm: bool = False,
+    env_reward: bool = False,
+    batch_size: int = 256,
+    buffer_size: int = 1_000_000,
+    utd: float = 1.0,
+    compile: bool | str = "auto",
+    compile_discriminator: bool | str | None = None,
+    compile_mode: str | None = None,
+    cpp_wrapper: bool | None = None,
+    device: str | torch.device = "cpu",
+    progress: bool = True,
+) -> ImitationRun:
+    """Builds a whole GAIL or LAPAL run from expert demonstrations, ready to collect and train.
+
+    In order (which fixes what a seed gives): the CVAE (LAPAL; pre-trained on ``demos``
+    for ``cvae_iterations`` steps, or restored from ``cvae_state``), the actor over the
+    policy's action space (the latent box for LAPAL), the critic, the SAC loss, the
+    discriminator and its updater (expert buffer, reward hand-off, learning-rate groups),
+    the SAC updater, the agent replay buffer and the :class:`ImitationStep`.
+
+    Args:
+        algorithm: the variant (:func:`get_algorithm`).
+        demos: expert ``(observation, action)`` transitions.
+        action_spec: the env's action spec (one env's, unbatched or batched).
+
+    Keyword Args:
+        sac_loss: ``"fast"`` (:class:`~torchrl_lapal.FastSACLoss`, the current
+            discriminator's reward computed inside the (compiled) SAC step) or
+            ``"torchrl"`` (TorchRL's ``SACLoss`` on batches relabelled by the
+            discriminator's transform; eager).
+        env_reward: the oracle diagnostic: SAC on the env's own reward (no discriminator updates).
+        compile: ``"auto"``, ``True`` or ``False`` for the SAC step and the discriminator
+            update (the latter runs eagerly with a gradient penalty or spectral norm).
+        compile_discriminator: the discriminator update's own setting (default: ``compile``).
+        The others are the run options of ``examples/lapal_sac.py`` of the same names.
+
+    Examples:
+        >>> from torchrl_lapal.data import collect_demonstrations
+        >>> from torchrl_lapal.envs import ArmReachEnv
+        >>> env = ArmReachEnv(3, batch_size=[4], seed=0)
+        >>> expert = make_expert_policy("ArmReach-3", env, noise_std=0.03)
+        >>> demos = collect_demonstrations(env, expert, 4, max_steps=50)
+        >>> run = build_imitation(get_algorithm("lapal"), demos, env.action_spec, latent_dim=2,
+        ...                       cvae_iterations=10, actor_cells=(16,), critic_cells=(16,),
+        ...                       batch_size=32, compile=False, progress=False)
+        >>> run.policy_spec.shape, type(run.loss).__name__, run.adversarial.reward_action_key
+        (torch.Size([2]), 'FastSACLoss', 'latent_action')
+        >>> with torch.no_grad():
+        ...     run.store(run.wrap_env(env).rollout(20, run.actor))
+        >>> len(run.replay), sorted(run.step(frames=80).keys())[:2]
+        (80, ['alpha', 'entropy'])
+    """
+    if sac_loss not in ("fast", "torchrl"):
+        raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {sac_loss!r}")
+    if algorithm.trains_cvae and sac_loss != "fast":
+        raise ValueError("task-aware LAPAL needs sac_loss='fast' (TaskAwareSACLoss)")
+    if compile not in (True, False, "auto"):
+        raise ValueError(f"compile must be True, False or 'auto', got {compile!r}")
+    obs_dim = demos["observation"].shape[-1]
+    action_dim = action_spec.shape[-1]
+    spec = action_spec[(0,) * (action_spec.ndim - 1)]  # one env's spec
+    cvae, cvae_metrics = None, {}
+    policy_spec = spec
+    if algorithm.uses_cvae:
+        low = spec.space.low.reshape(-1, action_dim)[0]
+        high = spec.space.high.reshape(-1, action_dim)[0]
+        cvae = ActionCVAE(
+            obs_dim, action_dim, latent_dim=latent_dim, action_low=low, action_high=high
+        ).to(device)
+        if cvae_state is not None:
+            cvae.load_state_dict(cvae_state)
+        else:
+            cvae_metrics = train_cvae(
+                cvae,
+                demos,
+                iterations=cvae_iterations,
+                batch_size=batch_size,
+                lr=cvae_lr,
+                beta=cvae_beta,
+                progress=progress,
+            )
+        cvae.eval().requires_grad_(algorithm.trains_cvae)
+        policy_spec = LatentActionTransform(cvae).transform_action_spec(spec.clone())
+
+    actor = make_sac_actor(obs_dim, policy_spec, num_cells=actor_cells).to(device)
+    critic_dim = algorithm.critic_action_dim(action_dim, policy_spec.shape[-1])
+    critic = make_sac_critic(obs_dim, critic_dim, num_cells=critic_cells).to(device)
+    fast = sac_loss == "fast"
+    sac_kw = {"num_qvalue_nets": 2, "alpha_init": alpha_init, "action_spec": policy_spec}
+    if fast:
+        loss: SACLoss = make_sac_loss(
+            actor,
+            critic,
+            cvae=cvae,
+            mode=algorithm.mode,
+            consistency_weight=consistency_weight,
+            **sac_kw,
+        )
+    else:
+        loss = SACLoss(actor, critic, **sac_kw)
+    loss.make_value_estimator(gamma=gamma)
+    discriminator = Discriminator(
+        obs_dim,
+        policy_spec.shape[-1] if cvae is not None else action_dim,
+        spectral_norm=spectral_norm,
+    ).to(device)
+    compile_flag = compile if fast else False
+    # The compiled discriminator update covers neither a gradient penalty nor spectral norm:
+    # with those, compile=True still compiles the SAC step and runs the discriminator eagerly.
+    disc_compile = compile_flag if compile_discriminator is None else compile_discriminator
+    if disc_compile is True and (gradient_penalty > 0 or spectral_norm):
+        disc_compile = "auto"
+    adversarial = make_adversarial_updater(
+        discriminator,
+        demos,
+        cvae=cvae,
+        mode=algorithm.mode,
+        encoder_lr=encoder_lr,
+        consistency_weight=consistency_weight,
+        consistency_beta=cvae_beta,
+        reward_form=reward_form,
+        lr=disc_lr,
+        update_every_frames=disc_every_frames,
+        batch_size=batch_size,
+        gradient_penalty=gradient_penalty,
+        # Called once per SAC update: enough updates per call to keep up at low UTD.
+        max_updates_per_call=max(1, math.ceil(1 / (utd * disc_every_frames))),
+        device=device,
+        compile=disc_compile,
+        compile_mode=compile_mode,
+        cpp_wrapper=cpp_wrapper,
+    )
+    rates: float | dict[str, float] = lr
+    if algorithm.trains_cvae:  # the decoder is a fourth parameter group of the generator step
+        rates = {"actor": lr, "critic": lr, "alpha": lr}
+        rates["decoder"] = lr if decoder_lr is None else decoder_lr
+    relabel_inside = fast and not env_reward
+    assert adversarial.reward_model is not None  # make_adversarial_updater always sets it
+    sac_step = SACUpdater(
+        loss,
+        lr=rates,
+        tau=tau,
+        compile=compile_flag,
+        compile_mode=compile_mode,
+        cpp_wrapper=cpp_wrapper,
+        reward_fn=adversarial.reward_model.reward if relabel_inside else None,
+        reward_keys=("observation", adversarial.reward_action_key),
+    )
+    replay = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(buffer_size, device=device), batch_size=batch_size
+    )
+    # Only what the updates read is stored (a shorter gather per sample).
+    stored_keys: list = list(TRANSITION_KEYS)
+    if cvae is not None:
+        stored_keys.append(("next", "env_action"))
+    if adversarial.encode is not None:
+        stored_keys.append("latent_action")
+    step = ImitationStep(
+        sac_step,
+        UniformStorageSampler(replay, batch_size).sample if fast else replay.sample,
+        None if env_reward else adversarial,
+        # Task-aware: expert pairs for the decoder's consistency term.
+        expert_sample=adversarial.expert_buffer.sample
+        if algorithm.trains_cvae and consistency_weight > 0
+        else None,
+    )
+    return ImitationRun(
+        algorithm,
+        cvae,
+        actor,
+        critic,
+        loss,
+        discriminator,
+        adversarial,
+        sac_step,
+        replay,
+        step,
+        stored_keys,
+        policy_spec,
+        cvae_metrics,
+    )

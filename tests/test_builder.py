@@ -1,0 +1,121 @@
+"""build_imitation: each variant comes out complete, wired the way it is documented."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from torchrl_lapal import FastSACLoss, TaskAwareSACLoss
+from torchrl_lapal.data import collect_demonstrations
+from torchrl_lapal.envs import ArmReachEnv
+from torchrl_lapal.trainers import (
+    ALGORITHMS,
+    build_imitation,
+    get_algorithm,
+    make_expert_policy,
+)
+
+N, LATENT = 3, 2
+
+
+@pytest.fixture(scope="module")
+def demos():
+    env = ArmReachEnv(N, batch_size=[4], seed=0)
+    return collect_demonstrations(env, make_expert_policy(f"ArmReach-{N}", env), 4, max_steps=50)
+
+
+def _build(algo, mode, demos, **kw):
+    torch.manual_seed(0)
+    env = ArmReachEnv(N, batch_size=[4], seed=1)
+    options = {
+        "latent_dim": LATENT,
+        "cvae_iterations": 20,
+        "actor_cells": (16,),
+        "critic_cells": (16,),
+        "batch_size": 32,
+        "compile": False,
+        "progress": False,
+        **kw,
+    }
+    return env, build_imitation(get_algorithm(algo, mode), demos, env.action_spec, **options)
+
+
+@pytest.mark.parametrize(
+    ("algo", "mode", "loss_cls", "policy_dim", "critic_dim", "reward_key"),
+    [
+        ("gail", "task_agnostic", FastSACLoss, N, N, "action"),
+        ("lapal", "task_agnostic", FastSACLoss, LATENT, LATENT, "latent_action"),
+        ("lapal", "task_aware", TaskAwareSACLoss, LATENT, N, ("next", "env_action")),
+    ],
+)
+def test_each_variant_is_wired_as_documented(
+    demos, algo, mode, loss_cls, policy_dim, critic_dim, reward_key
+):
+    env, run = _build(algo, mode, demos)
+    assert type(run.loss) is loss_cls
+    assert run.policy_spec.shape[-1] == policy_dim
+    first = next(m for m in run.critic.modules() if isinstance(m, torch.nn.Linear))
+    assert first.in_features == demos["observation"].shape[-1] + critic_dim
+    assert run.adversarial.reward_action_key == reward_key
+    assert run.sac_step.reward_fn == run.adversarial.reward_model.reward
+    assert (run.cvae is None) == (algo == "gail")
+    if run.cvae is not None:  # trained, frozen unless task-aware
+        assert run.cvae_metrics["reconstruction_mse"] < float(demos["action"].var(0).mean())
+        trainable = {p.requires_grad for p in run.cvae.parameters()}
+        assert trainable == {mode == "task_aware"}
+    assert (run.adversarial.encode is not None) == (algo == "lapal" and mode == "task_agnostic")
+    assert (run.step.expert_sample is not None) == (mode == "task_aware")
+    # A collected rollout is stored with exactly the keys the updates read, then trained on.
+    with torch.no_grad():  # as a collector runs the policy
+        run.store(run.wrap_env(env).rollout(16, run.actor))
+    assert len(run.replay) == 64
+    assert set(run.replay.storage[:1].keys(True, True)) - {"index"} == {
+        k if isinstance(k, str) else tuple(k) for k in run.stored_keys
+    }
+    before = [p.clone() for p in run.actor.parameters()]
+    run.step(frames=64)
+    assert run.sac_step.num_updates == 1 and run.adversarial.num_updates == 1
+    assert any(not torch.equal(a, b) for a, b in zip(before, run.actor.parameters()))
+
+
+def test_state_dict_round_trip_restores_every_piece(demos):
+    env, run = _build("lapal", "task_aware", demos)
+    with torch.no_grad():
+        run.store(run.wrap_env(env).rollout(16, run.actor))
+    for _ in range(3):
+        run.step(frames=64)
+    state = run.state_dict()
+    _, again = _build("lapal", "task_aware", demos, cvae_state=state["cvae"])
+    assert again.cvae_metrics == {}  # restored, not trained
+    again.load_state_dict(state)
+    assert again.sac_step.num_updates == 3
+    for a, b in zip(run.loss.parameters(), again.loss.parameters()):
+        assert torch.equal(a, b)
+    for a, b in zip(run.discriminator.parameters(), again.discriminator.parameters()):
+        assert torch.equal(a, b)
+    assert again.adversarial.num_updates == run.adversarial.num_updates
+
+
+def test_the_same_seed_builds_the_same_run(demos):
+    _, first = _build("lapal", "task_agnostic", demos)
+    _, second = _build("lapal", "task_agnostic", demos)
+    for a, b in zip(first.loss.parameters(), second.loss.parameters()):
+        assert torch.equal(a, b)
+    for a, b in zip(first.cvae.parameters(), second.cvae.parameters()):
+        assert torch.equal(a, b)
+
+
+def test_bad_choices_are_refused(demos):
+    assert set(ALGORITHMS) == {
+        ("gail", "task_agnostic"),
+        ("lapal", "task_agnostic"),
+        ("lapal", "task_aware"),
+    }
+    with pytest.raises(ValueError, match="algo must be"):
+        get_algorithm("bc")
+    with pytest.raises(ValueError, match="mode must be one of"):
+        get_algorithm("lapal", "aware")
+    with pytest.raises(ValueError, match="needs sac_loss='fast'"):
+        _build("lapal", "task_aware", demos, sac_loss="torchrl")
+    with pytest.raises(ValueError, match="sac_loss must be"):
+        _build("gail", "task_agnostic", demos, sac_loss="sb3")
