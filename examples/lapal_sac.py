@@ -30,8 +30,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from torchrl.collectors import Collector
-from tqdm.auto import tqdm
 
 from torchrl_lapal.data import (
     collect_demonstrations,
@@ -48,10 +46,12 @@ from torchrl_lapal.data import (
 from torchrl_lapal.envs import is_arm_reach, make_base_env, make_success_fn
 from torchrl_lapal.trainers import (
     EvalCurve,
+    OffPolicyLoop,
     build_imitation,
     evaluate_episodes,
     evaluate_policy,
     get_algorithm,
+    make_collector,
     make_expert_policy,
     make_logger,
     random_policy,
@@ -299,22 +299,19 @@ def main(cfg: Config) -> dict:
         curve.restore(frames)
         print(f"[{name}] resumed at {frames} env frames, {sac_step.num_updates} SAC updates")
     replay, step = run_parts.replay, run_parts.step
-    learning_starts = frames + cfg.init_random_frames
-    if ckpt is not None and restore_replay(replay, run / "replay", frames, name):
-        learning_starts = frames
-    # Otherwise a resumed run refills its empty buffer with the current policy first.
-    collector = None
-    if frames < cfg.total_frames:
-        collector = Collector(
-            collect_env,
-            actor,
-            frames_per_batch=cfg.frames_per_batch,
-            total_frames=cfg.total_frames - frames,
-            init_random_frames=0 if ckpt is not None else cfg.init_random_frames,
-            device=cfg.device,
-        )
+    restored = restore_replay(replay, run / "replay", frames, name) if ckpt is not None else 0
+    collector = make_collector(
+        collect_env,
+        actor,
+        frames=frames,
+        total_frames=cfg.total_frames,
+        frames_per_batch=cfg.frames_per_batch,
+        init_random_frames=cfg.init_random_frames,
+        resumed=ckpt is not None,
+        device=cfg.device,
+    )
 
-    # ---- training loop ----------------------------------------------------------------------
+    # ---- training loop: collect, store, update (discriminator schedule + SAC), evaluate ----
     success_fn = make_success_fn(cfg.env)
 
     def evaluate_and_record(at_frames: int) -> float:
@@ -327,66 +324,58 @@ def main(cfg: Config) -> dict:
 
     if not curve.rows:
         evaluate_and_record(0)
-    next_eval = (frames // cfg.eval_every_frames + 1) * cfg.eval_every_frames
-    bar = tqdm(
-        total=cfg.total_frames,
-        initial=frames,
-        desc=f"{label} SAC",
-        disable=not cfg.progress,
-        mininterval=1.0,
-    )
-    t_train, updates_at_start, update_credit = time.time(), sac_step.num_updates, 0.0
-    losses, stopped_by_time = None, False
-    for data in collector if collector is not None else ():
-        run_parts.store(data)  # task-agnostic: each transition's latent is encoded once, here
-        frames += data.numel()
-        bar.update(data.numel())
-        if frames >= learning_starts:
-            update_credit += cfg.utd * data.numel()
-        while update_credit >= 1:
-            losses = step(frames)  # discriminator schedule, current-D rewards, SAC
-            update_credit -= 1
-        collector.update_policy_weights_()
-        out_of_time = cfg.max_wall_s is not None and run_seconds() >= cfg.max_wall_s
-        if frames >= next_eval or frames >= cfg.total_frames or out_of_time:
-            next_eval += cfg.eval_every_frames
-            mean = evaluate_and_record(frames)
-            metrics = {
-                "eval/return": mean,
-                "eval/normalized_return": curve.normalized(mean),
-                "train/updates": sac_step.num_updates,
-                "train/updates_per_s": (sac_step.num_updates - updates_at_start)
-                / (time.time() - t_train),
-            }
-            if curve.success[-1] is not None:
-                metrics["eval/success_rate"] = curve.success[-1]
-            if losses is not None:
-                metrics.update({f"sac/{k}": float(v) for k, v in losses.items()})
-            if updater.last_metrics is not None:
-                metrics.update(
-                    {f"discriminator/{k}": float(v) for k, v in updater.last_metrics.items()}
-                )
-            log(logger, metrics, frames)
-            bar.set_postfix(ret=f"{mean:.1f}", norm=f"{metrics['eval/normalized_return']:.2f}")
-            save_checkpoint(
-                run / "checkpoint.pt",
-                {
-                    "frames": frames,
-                    **run_parts.state_dict(),
-                    "torch_rng": torch.get_rng_state(),
-                    "wall_s": run_seconds(),
-                    "expert_return": curve.expert_return,
-                    "random_return": curve.random_return,
-                },
+    updates_at_start = sac_step.num_updates
+
+    def on_evaluate(loop: OffPolicyLoop) -> None:
+        mean = evaluate_and_record(loop.frames)
+        metrics = {
+            "eval/return": mean,
+            "eval/normalized_return": curve.normalized(mean),
+            "train/updates": sac_step.num_updates,
+            "train/updates_per_s": (sac_step.num_updates - updates_at_start)
+            / (time.time() - loop.started_at),
+        }
+        if curve.success[-1] is not None:
+            metrics["eval/success_rate"] = curve.success[-1]
+        if loop.losses is not None:
+            metrics.update({f"sac/{k}": float(v) for k, v in loop.losses.items()})
+        if updater.last_metrics is not None:
+            metrics.update(
+                {f"discriminator/{k}": float(v) for k, v in updater.last_metrics.items()}
             )
-            if cfg.save_replay:
-                save_replay_buffer(replay, run / "replay", frames=frames)
-            if out_of_time:
-                stopped_by_time = True
-                break
-    bar.close()
-    if collector is not None:
-        collector.shutdown()
+        log(logger, metrics, loop.frames)
+        loop.bar.set_postfix(ret=f"{mean:.1f}", norm=f"{metrics['eval/normalized_return']:.2f}")
+        state = {
+            "frames": loop.frames,
+            **run_parts.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+        }
+        state.update(wall_s=run_seconds(), expert_return=references[0], random_return=references[1])
+        save_checkpoint(run / "checkpoint.pt", state)
+        if cfg.save_replay:
+            save_replay_buffer(replay, run / "replay", frames=loop.frames)
+
+    loop = OffPolicyLoop(
+        collector,
+        run_parts.store,  # task-agnostic: each transition's latent is encoded once, here
+        step,  # discriminator schedule, current-D rewards, SAC
+        on_evaluate,
+        frames=frames,
+        total_frames=cfg.total_frames,
+        learning_starts=OffPolicyLoop.learning_starts_after(
+            frames,
+            resumed=ckpt is not None,
+            restored_rows=restored,
+            init_random_frames=cfg.init_random_frames,
+        ),
+        utd=cfg.utd,
+        eval_every_frames=cfg.eval_every_frames,
+        max_wall_s=cfg.max_wall_s,
+        run_seconds=run_seconds,
+        progress=cfg.progress,
+        desc=f"{label} SAC",
+    ).run()
+    frames = loop.frames
 
     # ---- summary ----------------------------------------------------------------------------
     final = curve.rows[-1][1]
@@ -400,8 +389,8 @@ def main(cfg: Config) -> dict:
         "discriminator_updates": updater.num_updates,
         "wall_s": round(time.time() - t_start, 1),
         "total_wall_s": round(run_seconds(), 1),
-        "stopped_by_max_wall_s": stopped_by_time,
-        "train_wall_s": round(time.time() - t_train, 1),
+        "stopped_by_max_wall_s": loop.stopped_by_time,
+        "train_wall_s": round(loop.train_seconds, 1),
         "expert_return": curve.expert_return,
         "random_return": curve.random_return,
         "final_return": final,

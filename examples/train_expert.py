@@ -17,8 +17,9 @@ env id and kwargs, training frames, wall time, seed, return mean/std and the
 command. With ``save_replay=true`` (default) the filled part of the replay buffer is
 written next to the checkpoint (``replay/``: one snapshot, then only the transitions
 written since each checkpoint; crash-safe), so a resumed run
-continues on the same data; without it a resumed run refills its buffer with the
-current policy before updating again.
+continues on the same data; without it a resumed run refills its buffer with
+``init_random_frames`` frames of the current policy before updating again (as
+``examples/lapal_sac.py`` does: both run :class:`~torchrl_lapal.trainers.OffPolicyLoop`).
 
 SAC follows the usual MuJoCo setup (SB3/CleanRL defaults): one env, one update per
 env frame, 256x256 networks, lr 3e-4, batch 256, 10k random frames, automatic
@@ -40,9 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from tqdm.auto import tqdm
 
 from torchrl_lapal.data import (
     TRANSITION_KEYS,
@@ -57,7 +56,14 @@ from torchrl_lapal.data import (
 from torchrl_lapal.envs import env_folder_name, make_base_env, make_success_fn
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
 from torchrl_lapal.objectives import FastSACLoss
-from torchrl_lapal.trainers import EvalCurve, ImitationStep, SACUpdater, evaluate_episodes
+from torchrl_lapal.trainers import (
+    EvalCurve,
+    ImitationStep,
+    OffPolicyLoop,
+    SACUpdater,
+    evaluate_episodes,
+    make_collector,
+)
 from torchrl_lapal.utils import option, run_cli, set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
 
@@ -177,22 +183,17 @@ def main(cfg: Config) -> dict:
         storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
     )
     step = ImitationStep(sac_step, UniformStorageSampler(replay, cfg.batch_size).sample)
-    learning_starts = frames + cfg.init_random_frames
-    if ckpt is not None:
-        restored = restore_replay(replay, out / "replay", frames, cfg.env)
-        # Without the buffer (save_replay=false): refill with the current policy first.
-        learning_starts = frames if restored else frames + 10 * cfg.batch_size
-    collector = Collector(
+    restored = restore_replay(replay, out / "replay", frames, cfg.env) if ckpt is not None else 0
+    collector = make_collector(
         env,
         actor,
+        frames=frames,
+        total_frames=cfg.total_frames,
         frames_per_batch=cfg.frames_per_batch,
-        total_frames=max(cfg.total_frames - frames, 1),
-        init_random_frames=cfg.init_random_frames if ckpt is None else 0,
+        init_random_frames=cfg.init_random_frames,
+        resumed=ckpt is not None,
         device=cfg.device,
     )
-    next_eval = (frames // cfg.eval_every_frames + 1) * cfg.eval_every_frames
-    bar = tqdm(total=cfg.total_frames, initial=frames, desc=cfg.env, disable=not cfg.progress)
-    t_train, credit, reached = time.time(), 0.0, False
     updates_at_start = sac_step.num_updates
     success_fn = make_success_fn(cfg.env)
     eval_kw = {
@@ -211,73 +212,80 @@ def main(cfg: Config) -> dict:
             cfg.target_success is None or stats.success_rate >= cfg.target_success
         )
 
-    for data in collector if frames < cfg.total_frames else ():
-        replay.extend(data.reshape(-1).select(*TRANSITION_KEYS))
-        frames += data.numel()
-        bar.update(data.numel())
-        if frames >= learning_starts:
-            credit += cfg.utd * data.numel()
-        while credit >= 1:
-            losses = step(frames)
-            credit -= 1
-        collector.update_policy_weights_()
-        if frames >= next_eval or frames >= cfg.total_frames:
-            next_eval += cfg.eval_every_frames
-            stats = evaluate_episodes(eval_env, actor, **eval_kw)
-            mean, std, success = stats.mean, stats.std, stats.success_rate
-            curve.add(frames, mean, std, success_rate=success)
-            score, score_std, episodes = mean, std, cfg.eval_episodes
-            if target_met(stats):
-                # A few episodes can reach the target by luck: confirm over final_episodes.
-                confirm = evaluate_episodes(
-                    eval_env, actor, **{**eval_kw, "num_episodes": cfg.final_episodes}
-                )
-                score, score_std, episodes = confirm.mean, confirm.std, cfg.final_episodes
-                print(
-                    f"[{cfg.env}] {frames} frames: target check over {episodes} episodes: "
-                    f"{score:.1f} ± {score_std:.1f}{success_note(confirm)}",
-                    flush=True,
-                )
-                stats = confirm
-            if score > best:
-                best = score
-                meta = {"env": cfg.env, "env_kwargs": env_kwargs, "frames": frames}
-                meta["return_mean"], meta["return_std"] = score, score_std
-                meta["episodes"] = episodes
-                meta["success_rate"] = stats.success_rate
-                save_policy(
-                    actor, out / "best", observation_dim=obs_dim, num_cells=cfg.cells, metadata=meta
-                )
-            bar.set_postfix(ret=f"{mean:.0f}", best=f"{best:.0f}")
-            ups = (sac_step.num_updates - updates_at_start) / max(time.time() - t_train, 1e-9)
+    def on_evaluate(loop: OffPolicyLoop) -> bool:
+        """Evaluates, keeps the best policy, checkpoints; ``True`` once the targets are met."""
+        nonlocal best
+        stats = evaluate_episodes(eval_env, actor, **eval_kw)
+        mean, std, success = stats.mean, stats.std, stats.success_rate
+        curve.add(loop.frames, mean, std, success_rate=success)
+        score, score_std, episodes = mean, std, cfg.eval_episodes
+        if target_met(stats):
+            # A few episodes can reach the target by luck: confirm over final_episodes.
+            confirm = evaluate_episodes(
+                eval_env, actor, **{**eval_kw, "num_episodes": cfg.final_episodes}
+            )
+            score, score_std, episodes = confirm.mean, confirm.std, cfg.final_episodes
             print(
-                f"[{cfg.env}] {frames} frames: return {mean:.1f} ± {std:.1f} (best {best:.1f})"
-                f"{success_note(stats)}, "
-                f"alpha {float(losses['alpha']) if sac_step.num_updates else float('nan'):.3f}, "
-                f"{ups:.0f} updates/s in this session",
+                f"[{cfg.env}] {loop.frames} frames: target check over {episodes} episodes: "
+                f"{score:.1f} ± {score_std:.1f}{success_note(confirm)}",
                 flush=True,
             )
-            save_checkpoint(
-                ckpt_path,
-                {
-                    "frames": frames,
-                    "loss": loss.state_dict(),
-                    "sac_step": sac_step.state_dict(),
-                    "torch_rng": torch.get_rng_state(),
-                    "best_return": best,
-                    "wall_s": wall_before + time.time() - t_start,
-                },
+            stats = confirm
+        if score > best:
+            best = score
+            meta = {"env": cfg.env, "env_kwargs": env_kwargs, "frames": loop.frames}
+            meta["return_mean"], meta["return_std"] = score, score_std
+            meta["episodes"] = episodes
+            meta["success_rate"] = stats.success_rate
+            save_policy(
+                actor, out / "best", observation_dim=obs_dim, num_cells=cfg.cells, metadata=meta
             )
-            if cfg.save_replay:
-                save_replay_buffer(replay, out / "replay", frames=frames)
-            plot_learning_curve(
-                out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {cfg.env}"
-            )
-            if episodes == cfg.final_episodes and target_met(stats):
-                reached = True
-                break
-    bar.close()
-    collector.shutdown()
+        loop.bar.set_postfix(ret=f"{mean:.0f}", best=f"{best:.0f}")
+        ups = (sac_step.num_updates - updates_at_start) / max(time.time() - loop.started_at, 1e-9)
+        print(
+            f"[{cfg.env}] {loop.frames} frames: return {mean:.1f} ± {std:.1f} (best {best:.1f})"
+            f"{success_note(stats)}, "
+            f"alpha {float(loop.losses['alpha']) if loop.losses is not None else float('nan'):.3f}, "
+            f"{ups:.0f} updates/s in this session",
+            flush=True,
+        )
+        save_checkpoint(
+            ckpt_path,
+            {
+                "frames": loop.frames,
+                "loss": loss.state_dict(),
+                "sac_step": sac_step.state_dict(),
+                "torch_rng": torch.get_rng_state(),
+                "best_return": best,
+                "wall_s": wall_before + time.time() - t_start,
+            },
+        )
+        if cfg.save_replay:
+            save_replay_buffer(replay, out / "replay", frames=loop.frames)
+        plot_learning_curve(
+            out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {cfg.env}"
+        )
+        return episodes == cfg.final_episodes and target_met(stats)
+
+    loop = OffPolicyLoop(
+        collector,
+        lambda data: replay.extend(data.reshape(-1).select(*TRANSITION_KEYS)),
+        step,
+        on_evaluate,
+        frames=frames,
+        total_frames=cfg.total_frames,
+        learning_starts=OffPolicyLoop.learning_starts_after(
+            frames,
+            resumed=ckpt is not None,
+            restored_rows=restored,
+            init_random_frames=cfg.init_random_frames,
+        ),
+        utd=cfg.utd,
+        eval_every_frames=cfg.eval_every_frames,
+        progress=cfg.progress,
+        desc=cfg.env,
+    ).run()
+    frames, reached = loop.frames, loop.stopped_early
 
     # ---- final: the best policy over final_episodes deterministic episodes -------------------
     if not (out / "best.pt").is_file():

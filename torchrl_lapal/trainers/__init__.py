@@ -29,6 +29,7 @@ from torchrl_lapal.trainers.evaluation import (
     random_policy,
 )
 from torchrl_lapal.trainers.loggers import make_logger
+from torchrl_lapal.trainers.loop import OffPolicyLoop, make_collector
 from torchrl_lapal.trainers.sac import SACUpdater
 from torchrl_lapal.trainers.transfer import (
     TRANSFER_ROWS,
@@ -49,6 +50,7 @@ __all__ = [
     "ImitationAlgorithm",
     "ImitationRun",
     "ImitationStep",
+    "OffPolicyLoop",
     "SACUpdater",
     "TaskAgnosticLAPAL",
     "TaskAwareLAPAL",
@@ -59,6 +61,7 @@ __all__ = [
     "evaluate_policy",
     "get_algorithm",
     "make_adversarial_updater",
+    "make_collector",
     "make_expert_policy",
     "make_logger",
     "make_sac_loss",

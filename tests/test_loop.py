@@ -1,0 +1,73 @@
+"""OffPolicyLoop: the update schedule, evaluation points and stops both training scripts share."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+
+from torchrl_lapal.trainers import OffPolicyLoop
+
+
+class _Collector:
+    """Yields ``n`` batches of ``size`` frames and records weight pushes and shutdown."""
+
+    def __init__(self, n: int, size: int) -> None:
+        self.n, self.size, self.pushes, self.closed = n, size, 0, False
+
+    def __iter__(self):
+        for i in range(self.n):
+            yield TensorDict({"x": torch.full((self.size,), float(i))}, [self.size])
+
+    def update_policy_weights_(self):
+        self.pushes += 1
+
+    def shutdown(self):
+        self.closed = True
+
+
+def _loop(collector, evaluations, *, stop_at=None, **kw):
+    stored, updates = [], []
+
+    def on_evaluate(loop):
+        evaluations.append((loop.frames, len(updates)))
+        return stop_at is not None and loop.frames >= stop_at
+
+    options = {"frames": 0, "total_frames": 80, "learning_starts": 20, "utd": 0.5}
+    options.update(eval_every_frames=30, progress=False, **kw)
+    loop = OffPolicyLoop(
+        collector,
+        stored.append,
+        lambda f: updates.append(f) or TensorDict(),
+        on_evaluate,
+        **options,
+    )
+    return loop.run(), stored, updates
+
+
+def test_updates_follow_utd_after_learning_starts_and_evaluations_follow_the_schedule():
+    collector, evaluations = _Collector(8, 10), []
+    loop, stored, updates = _loop(collector, evaluations)
+    assert loop.frames == 80 and len(stored) == 8
+    # No update before 20 frames, then 0.5 per frame: 5 per batch of 10 from the 2nd batch on.
+    assert updates == [f for f in range(20, 81, 10) for _ in range(5)]
+    assert evaluations == [(30, 10), (60, 25), (80, 35)]  # every 30 frames and at the budget
+    assert collector.pushes == 8 and collector.closed
+    assert not loop.stopped_early and not loop.stopped_by_time
+
+
+def test_early_stop_and_wall_time_stop():
+    evaluations = []
+    loop, *_ = _loop(_Collector(8, 10), evaluations, stop_at=60)
+    assert loop.stopped_early and loop.frames == 60 and len(evaluations) == 2
+    clock = iter(range(100))
+    evaluations = []
+    loop, *_ = _loop(_Collector(8, 10), evaluations, max_wall_s=3, run_seconds=lambda: next(clock))
+    # run_seconds() is read once per batch: 0, 1, 2, 3 -> stop after the 4th batch's evaluation.
+    assert loop.stopped_by_time and loop.frames == 40 and evaluations[-1][0] == 40
+
+
+def test_resumed_runs_start_updating_at_once_only_with_their_buffer():
+    start = OffPolicyLoop.learning_starts_after
+    assert start(0, resumed=False, restored_rows=0, init_random_frames=100) == 100
+    assert start(500, resumed=True, restored_rows=500, init_random_frames=100) == 500
+    assert start(500, resumed=True, restored_rows=0, init_random_frames=100) == 600

@@ -1,0 +1,162 @@
+"""The collect / store / update / evaluate loop shared by the training scripts."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase
+from tqdm.auto import tqdm
+
+__all__ = ["OffPolicyLoop", "make_collector"]
+
+
+def make_collector(
+    env: EnvBase,
+    policy,
+    *,
+    frames: int,
+    total_frames: int,
+    frames_per_batch: int,
+    init_random_frames: int,
+    resumed: bool,
+    device="cpu",
+) -> Collector | None:
+    """TorchRL's ``Collector`` for the frames left (``None`` when none are).
+
+    A fresh run starts with ``init_random_frames`` uniform random actions; a resumed
+    run acts with its restored policy from the first frame.
+    """
+    if frames >= total_frames:
+        return None
+    return Collector(
+        env,
+        policy,
+        frames_per_batch=frames_per_batch,
+        total_frames=total_frames - frames,
+        init_random_frames=0 if resumed else init_random_frames,
+        device=device,
+    )
+
+
+class OffPolicyLoop:
+    """Collects batches, stores them, runs ``utd`` updates per stored frame, evaluates on a schedule.
+
+    Args:
+        collector: the data collector (``None``: nothing left to collect).
+        store: adds a collected batch to the replay buffer.
+        update: one update (``update(frames)`` returns its losses).
+        on_evaluate: called at every evaluation point with the loop (``frames``,
+            ``losses``, ``bar``); returning ``True`` stops the loop early.
+
+    Keyword Args:
+        frames: env frames already collected (a resumed run's count).
+        total_frames: the frame budget.
+        learning_starts: no update before this many frames: a fresh run's random
+            frames, or a resumed run's refill when its replay buffer was not restored
+            (:meth:`learning_starts_after`).
+        utd: updates per collected frame.
+        eval_every_frames: frames between evaluations (one also runs at the budget).
+        max_wall_s, run_seconds: stop (after an evaluation) once ``run_seconds()``
+            reaches ``max_wall_s``.
+        progress, desc: the progress bar.
+    """
+
+    def __init__(
+        self,
+        collector: Collector | None,
+        store: Callable[[TensorDictBase], None],
+        update: Callable[[int], TensorDictBase],
+        on_evaluate: Callable[[OffPolicyLoop], bool | None],
+        *,
+        frames: int,
+        total_frames: int,
+        learning_starts: int,
+        utd: float,
+        eval_every_frames: int,
+        max_wall_s: float | None = None,
+        run_seconds: Callable[[], float] | None = None,
+        progress: bool = True,
+        desc: str = "",
+    ) -> None:
+        if utd <= 0:
+            raise ValueError(f"utd must be > 0, got {utd}")
+        if eval_every_frames < 1:
+            raise ValueError(f"eval_every_frames must be >= 1, got {eval_every_frames}")
+        self.collector = collector
+        self.store = store
+        self.update = update
+        self.on_evaluate = on_evaluate
+        self.frames = frames
+        self.total_frames = total_frames
+        self.learning_starts = learning_starts
+        self.utd = utd
+        self.eval_every_frames = eval_every_frames
+        self.max_wall_s = max_wall_s
+        self.run_seconds = run_seconds
+        self.progress = progress
+        self.desc = desc
+        self.losses: TensorDictBase | None = None
+        self.stopped_by_time = False
+        self.stopped_early = False
+        self.bar: tqdm | None = None
+        #: ``time.time()`` when :meth:`run` started, and the seconds it took.
+        self.started_at = 0.0
+        self.train_seconds = 0.0
+
+    @staticmethod
+    def learning_starts_after(
+        frames: int, *, resumed: bool, restored_rows: int, init_random_frames: int
+    ) -> int:
+        """When updates may start: after the random frames of a fresh run; at once for a
+        resumed run whose replay buffer was restored; after ``init_random_frames`` frames of
+        the restored policy for a resumed run that starts with an empty buffer."""
+        if resumed and restored_rows:
+            return frames
+        return frames + init_random_frames
+
+    def run(self) -> OffPolicyLoop:
+        """Runs until the budget, an early stop or the wall-time limit; returns ``self``."""
+        t0 = self.started_at = time.time()
+        next_eval = (self.frames // self.eval_every_frames + 1) * self.eval_every_frames
+        self.bar = tqdm(
+            total=self.total_frames,
+            initial=self.frames,
+            desc=self.desc,
+            disable=not self.progress,
+            mininterval=1.0,
+        )
+        credit = 0.0
+        try:
+            collector = self.collector if self.collector is not None else ()
+            for data in collector:
+                self.store(data)
+                self.frames += data.numel()
+                self.bar.update(data.numel())
+                if self.frames >= self.learning_starts:
+                    credit += self.utd * data.numel()
+                while credit >= 1:
+                    self.losses = self.update(self.frames)
+                    credit -= 1
+                collector.update_policy_weights_()  # type: ignore[union-attr]
+                out_of_time = (
+                    self.max_wall_s is not None
+                    and self.run_seconds is not None
+                    and self.run_seconds() >= self.max_wall_s
+                )
+                if self.frames >= next_eval or self.frames >= self.total_frames or out_of_time:
+                    next_eval += self.eval_every_frames
+                    if self.on_evaluate(self):
+                        self.stopped_early = True
+                        break
+                    if out_of_time:
+                        self.stopped_by_time = True
+                        break
+        finally:
+            self.bar.close()
+            if self.collector is not None:
+                self.collector.shutdown()
+            self.train_seconds = time.time() - t0
+        return self
