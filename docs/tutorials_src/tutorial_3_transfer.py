@@ -86,56 +86,59 @@ decoder_only = decoder_only.eval().requires_grad_(False)
 # %%
 # Task-agnostic LAPAL on the source arm
 # -------------------------------------
-# The discriminator side comes from :func:`~torchrl_lapal.trainers.make_adversarial_updater`
-# (expert buffer of encoded latents, relabelling, schedule); the SAC side is a
-# :class:`~torchrl_lapal.FastSACLoss` stepped by :class:`~torchrl_lapal.trainers.SACUpdater`,
-# which computes the current discriminator's reward inside the step.
+# :func:`~torchrl_lapal.trainers.build_imitation` assembles the whole run around the
+# source CVAE trained above (``cvae_state``): latent actor, critic,
+# :class:`~torchrl_lapal.FastSACLoss`, discriminator with its schedule and relabelling,
+# the SAC updater that computes the current discriminator's reward inside its step,
+# the replay buffer and :class:`~torchrl_lapal.trainers.ImitationStep`.
+# :class:`~torchrl_lapal.trainers.OffPolicyLoop` runs collection and updates, as in
+# ``examples/lapal_sac.py``.
 
-from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
 
-from torchrl_lapal import Discriminator, FastSACLoss, LatentActionTransform
-from torchrl_lapal.data import TRANSITION_KEYS, UniformStorageSampler
-from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
-from torchrl_lapal.trainers import ImitationStep, SACUpdater, make_adversarial_updater
+from torchrl_lapal import LatentActionTransform
+from torchrl_lapal.trainers import OffPolicyLoop, build_imitation, get_algorithm, make_collector
 
-cvae = cvaes["source"]
-env = TransformedEnv(arm_env("source", 8, 2), LatentActionTransform(cvae))
-latent_spec = env.action_spec[0]
-actor = make_sac_actor(obs_dim, latent_spec, num_cells=(64, 64))
-sac = FastSACLoss(
-    actor,
-    make_sac_critic(obs_dim, 2, num_cells=(64, 64)),
-    action_spec=latent_spec,
-    alpha_init=0.05,
-)
-sac.make_value_estimator(gamma=0.99)
-disc = Discriminator(obs_dim, 2, num_cells=(64, 64))
-adversarial = make_adversarial_updater(
-    disc, demos["source"], cvae=cvae, lr=3e-4, update_every_frames=4, max_updates_per_call=1
-)
-sac_step = SACUpdater(
-    sac,
+run = build_imitation(
+    get_algorithm("lapal", "task_agnostic"),
+    demos["source"],
+    arm_env("source", 8, 2).action_spec,
+    latent_dim=2,
+    cvae_cells=(64, 64),
+    cvae_state=cvaes["source"].state_dict(),
+    actor_cells=(64, 64),
+    critic_cells=(64, 64),
+    discriminator_cells=(64, 64),
+    buffer_size=20_000,
     compile=False,
-    reward_fn=adversarial.reward_model.reward,
-    reward_keys=("observation", adversarial.reward_action_key),
+    progress=False,
 )
-replay = TensorDictReplayBuffer(storage=LazyTensorStorage(20_000), batch_size=256)
-step = ImitationStep(sac_step, UniformStorageSampler(replay, 256).sample, adversarial)
-
-collector = Collector(env, actor, frames_per_batch=64, total_frames=6_016, init_random_frames=1_024)
-frames = 0
-for data in collector:
-    data = adversarial.encode(data.reshape(-1))  # the frozen encoder's latent, once
-    replay.extend(data.select(*TRANSITION_KEYS, ("next", "env_action"), "latent_action"))
-    frames += data.numel()
-    if frames > 1_024:
-        for _ in range(data.numel()):
-            step(frames)
-    collector.update_policy_weights_()
-collector.shutdown()
-print(f"{frames} frames, {sac_step.num_updates} SAC updates, {adversarial.num_updates} D updates")
+actor = run.actor
+collector = make_collector(
+    run.wrap_env(arm_env("source", 8, 2)),
+    actor,
+    frames=0,
+    total_frames=6_016,
+    frames_per_batch=64,
+    init_random_frames=1_024,
+    resumed=False,
+)
+loop = OffPolicyLoop(
+    collector,
+    run.store,  # the frozen encoder's latent of each transition, once
+    run.step,
+    lambda loop: None,  # no evaluation during training here
+    frames=0,
+    total_frames=6_016,
+    learning_starts=1_024,
+    utd=1.0,
+    eval_every_frames=6_016,
+    progress=False,
+).run()
+print(
+    f"{loop.frames} frames, {run.sac_step.num_updates} SAC updates, "
+    f"{run.adversarial.num_updates} D updates"
+)
 
 # %%
 # Transfer: the same latent policy, a new decoder

@@ -384,8 +384,10 @@ def build_imitation(
     cvae_beta: float = 1e-3,
     cvae_lr: float = 3e-4,
     cvae_state: dict | None = None,
+    cvae_cells: Sequence[int] = (256, 256),
     actor_cells: Sequence[int] = (256, 256, 256),
     critic_cells: Sequence[int] = (256, 256),
+    discriminator_cells: Sequence[int] = (256, 256),
     sac_loss: str = "fast",
     alpha_init: float = 0.05,
     gamma: float = 0.99,
@@ -432,6 +434,8 @@ def build_imitation(
         compile: ``"auto"``, ``True`` or ``False`` for the SAC step and the discriminator
             update (the latter runs eagerly with a gradient penalty or spectral norm).
         compile_discriminator: the discriminator update's own setting (default: ``compile``).
+        cvae_state: a trained CVAE's ``state_dict`` (of ``cvae_cells``, ``latent_dim``):
+            used as is instead of pre-training one.
         The others are the run options of ``examples/lapal_sac.py`` of the same names.
 
     Examples:
@@ -465,7 +469,12 @@ def build_imitation(
         low = spec.space.low.reshape(-1, action_dim)[0]
         high = spec.space.high.reshape(-1, action_dim)[0]
         cvae = ActionCVAE(
-            obs_dim, action_dim, latent_dim=latent_dim, action_low=low, action_high=high
+            obs_dim,
+            action_dim,
+            latent_dim=latent_dim,
+            num_cells=cvae_cells,
+            action_low=low,
+            action_high=high,
         ).to(device)
         if cvae_state is not None:
             cvae.load_state_dict(cvae_state)
@@ -502,6 +511,7 @@ def build_imitation(
     discriminator = Discriminator(
         obs_dim,
         policy_spec.shape[-1] if cvae is not None else action_dim,
+        num_cells=discriminator_cells,
         spectral_norm=spectral_norm,
     ).to(device)
     compile_flag = compile if fast else False
