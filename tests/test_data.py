@@ -397,3 +397,20 @@ def test_tensor_folder_reader_refuses_foreign_types_and_stray_files(tmp_path):
         f.truncate(8)
     with pytest.raises(UnsafeFolderError, match="expected 24 bytes"):
         load_tensor_folder(tmp_path / "td")
+
+
+def test_load_policy_accepts_a_folder_holding_one_policy(tmp_path):
+    from torchrl.data import Bounded
+
+    from torchrl_lapal.data import load_policy, save_policy
+    from torchrl_lapal.modules.sac import make_sac_actor
+
+    actor = make_sac_actor(3, Bounded(-1, 1, shape=(2,)), num_cells=(8,))
+    save_policy(actor, tmp_path / "one" / "expert", observation_dim=3, num_cells=(8,))
+    again = load_policy(tmp_path / "one")
+    for a, b in zip(actor.parameters(), again.parameters()):
+        assert torch.equal(a, b)
+    save_policy(actor, tmp_path / "two" / "best", observation_dim=3, num_cells=(8,))
+    save_policy(actor, tmp_path / "two" / "final", observation_dim=3, num_cells=(8,))
+    with pytest.raises(FileNotFoundError, match="found best, final"):
+        load_policy(tmp_path / "two")

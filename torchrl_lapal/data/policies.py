@@ -51,8 +51,12 @@ def save_policy(
 
 
 def load_policy(path: str | Path) -> ProbabilisticActor:
-    """Rebuilds a policy saved by :func:`save_policy` (``torch.load(weights_only=True)``)."""
-    path = Path(path)
+    """Rebuilds a policy saved by :func:`save_policy` (``torch.load(weights_only=True)``).
+
+    ``path`` is the stem of ``<path>.pt``/``<path>.json``, or a folder holding one
+    saved policy (``experts/halfcheetah`` holds ``expert.pt``/``expert.json``).
+    """
+    path = _policy_stem(Path(path))
     meta_file, weights = path.with_suffix(".json"), path.with_suffix(".pt")
     for f in (meta_file, weights):
         if not f.is_file():
@@ -65,6 +69,20 @@ def load_policy(path: str | Path) -> ProbabilisticActor:
     )
     actor.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
     return actor
+
+
+def _policy_stem(path: Path) -> Path:
+    """``path`` itself, or the one saved policy (``<name>.pt`` + ``<name>.json``) in folder ``path``."""
+    if not path.is_dir():
+        return path
+    stems = sorted(p.with_suffix("") for p in path.glob("*.pt") if p.with_suffix(".json").is_file())
+    preferred = [s for s in stems if s.name == "expert"]
+    if preferred or len(stems) == 1:
+        return (preferred or stems)[0]
+    found = ", ".join(s.name for s in stems) or "no <name>.pt + <name>.json pair"
+    raise FileNotFoundError(
+        f"{path} is a folder: pass the policy's stem (for example {path / 'expert'}); found {found}"
+    )
 
 
 def save_cvae(cvae: ActionCVAE, path: str | Path, *, metadata: dict | None = None) -> Path:

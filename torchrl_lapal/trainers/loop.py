@@ -27,17 +27,32 @@ def make_collector(
     """TorchRL's ``Collector`` for the frames left (``None`` when none are).
 
     A fresh run starts with ``init_random_frames`` uniform random actions; a resumed
-    run acts with its restored policy from the first frame.
+    run acts with its restored policy from the first frame. Both counts are rounded up
+    to whole batches here, as the collector would do (with a warning) itself.
+
+    Examples:
+        >>> from torchrl_lapal.envs import ArmReachEnv
+        >>> env = ArmReachEnv(2, batch_size=[4], seed=0)
+        >>> c = make_collector(env, None, frames=0, total_frames=100, frames_per_batch=64,
+        ...                    init_random_frames=10, resumed=False)
+        >>> c.total_frames, c.init_random_frames
+        (128, 64)
     """
     if frames >= total_frames:
         return None
+
+    def whole_batches(n: int) -> int:
+        return -(-n // frames_per_batch) * frames_per_batch
+
     return Collector(
         env,
         policy,
         frames_per_batch=frames_per_batch,
-        total_frames=total_frames - frames,
-        init_random_frames=0 if resumed else init_random_frames,
+        total_frames=whole_batches(total_frames - frames),
+        init_random_frames=0 if resumed else whole_batches(init_random_frames),
         device=device,
+        # The actors here need no InitTracker (no recurrent state): keep the env as given.
+        auto_register_policy_transforms=False,
     )
 
 
