@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -163,8 +164,9 @@ def test_max_wall_s_stops_with_an_evaluation_and_a_summary(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["stopped_by_max_wall_s"] and summary["env_frames"] < 100000
-    last = (tmp_path / "run" / "eval.csv").read_text().strip().splitlines()[-1].split(",")
-    assert int(last[0]) == summary["env_frames"] and float(last[-1]) >= 2
+    with open(tmp_path / "run" / "eval.csv", newline="") as f:
+        last = list(csv.DictReader(f))[-1]
+    assert int(last["env_frames"]) == summary["env_frames"] and float(last["wall_s"]) >= 2
 
 
 @pytest.mark.parametrize(
