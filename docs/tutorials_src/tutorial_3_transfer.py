@@ -212,3 +212,9 @@ fig.tight_layout()
 # while the decoder-only variant inherits the source encoder's coordinates. The
 # printed numbers are this build's single seed with small budgets; rerun with other
 # seeds before drawing conclusions.
+#
+# For a finished run, ``examples/transfer.py`` does the paper's version of this in one
+# command (:func:`~torchrl_lapal.trainers.transfer_latent_policy`), with the controls that
+# tell a real transfer from a decoder that clones the target demonstrations: the target
+# decoder with a zero or a prior latent, and behaviour cloning on the same demos
+# (:doc:`/robosuite`).
