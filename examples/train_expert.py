@@ -231,8 +231,9 @@ def main(cfg: Config) -> dict:
                 flush=True,
             )
             stats = confirm
-        if score > best:
-            best = score
+        met = episodes == cfg.final_episodes and target_met(stats)
+        if score > best or met:  # the policy that met the targets is the one kept
+            best = max(best, score)
             meta = {"env": cfg.env, "env_kwargs": env_kwargs, "frames": loop.frames}
             meta["return_mean"], meta["return_std"] = score, score_std
             meta["episodes"] = episodes
@@ -265,7 +266,7 @@ def main(cfg: Config) -> dict:
         plot_learning_curve(
             out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {cfg.env}"
         )
-        return episodes == cfg.final_episodes and target_met(stats)
+        return met
 
     loop = OffPolicyLoop(
         collector,

@@ -414,3 +414,24 @@ def test_load_policy_accepts_a_folder_holding_one_policy(tmp_path):
     save_policy(actor, tmp_path / "two" / "final", observation_dim=3, num_cells=(8,))
     with pytest.raises(FileNotFoundError, match="found best, final"):
         load_policy(tmp_path / "two")
+
+
+def test_tensor_folder_reader_stays_inside_its_folder(tmp_path):
+    from torchrl_lapal.data import UnsafeFolderError, load_tensor_folder
+
+    td = TensorDict({"a": torch.arange(3.0), "empty": torch.zeros(0, 2)}, [])
+    td.memmap(tmp_path / "td")
+    back = load_tensor_folder(tmp_path / "td")
+    assert back["empty"].shape == (0, 2) and torch.equal(back["a"], td["a"])
+    meta = json.loads((tmp_path / "td" / "meta.json").read_text())
+    for bad in ("../a", "/etc/passwd", ".", ""):
+        (tmp_path / "td" / "meta.json").write_text(json.dumps({**meta, bad: meta["a"]}))
+        with pytest.raises(UnsafeFolderError, match="not a plain file name"):
+            load_tensor_folder(tmp_path / "td")
+    (tmp_path / "td" / "meta.json").write_text(json.dumps(meta))
+    outside = tmp_path / "secret.bin"
+    outside.write_bytes((tmp_path / "td" / "a.memmap").read_bytes())
+    (tmp_path / "td" / "a.memmap").unlink()
+    (tmp_path / "td" / "a.memmap").symlink_to(outside)
+    with pytest.raises(UnsafeFolderError, match="symbolic link"):
+        load_tensor_folder(tmp_path / "td")

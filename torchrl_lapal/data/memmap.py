@@ -50,6 +50,11 @@ def _shape(value, where: Path) -> list[int]:
     return value
 
 
+def _plain_name(key: str) -> bool:
+    """A key that names a file in this folder: no separators, not ``.``/``..``, not empty."""
+    return bool(key) and key not in (".", "..") and not any(c in key for c in "/\\\0")
+
+
 def load_tensor_folder(path: str | Path) -> TensorDict:
     """Loads a folder written by ``TensorDict.memmap`` that holds plain tensors only.
 
@@ -66,6 +71,8 @@ def load_tensor_folder(path: str | Path) -> TensorDict:
     meta_file = path / "meta.json"
     if not meta_file.is_file():
         raise UnsafeFolderError(f"{meta_file} not found")
+    if meta_file.is_symlink() or path.is_symlink():
+        raise UnsafeFolderError(f"{meta_file}: symbolic links are not followed")
     try:
         meta = json.loads(meta_file.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
@@ -81,10 +88,14 @@ def load_tensor_folder(path: str | Path) -> TensorDict:
     for key, info in meta.items():
         if key in _HEADER_FIELDS:
             continue
+        if not _plain_name(key):
+            raise UnsafeFolderError(f"{meta_file}: entry name {key!r} is not a plain file name")
         if not isinstance(info, dict):
             raise UnsafeFolderError(f"{meta_file}: entry {key!r} is not described by an object")
         if info == {"type": "TensorDict"}:
             expected.add(key)
+            if (path / key).is_symlink():
+                raise UnsafeFolderError(f"{path / key} is a symbolic link")
             entries[key] = load_tensor_folder(path / key)
             continue
         if set(info) != _TENSOR_FIELDS or info.get("is_nested") is not False:
@@ -102,6 +113,11 @@ def load_tensor_folder(path: str | Path) -> TensorDict:
         expected.add(file.name)
         numel = math.prod(shape)
         size = numel * torch.empty((), dtype=dtype).element_size()
+        if numel == 0 and not file.exists():  # tensordict writes no file for an empty tensor
+            entries[key] = torch.empty(shape, dtype=dtype)
+            continue
+        if file.is_symlink():
+            raise UnsafeFolderError(f"{file} is a symbolic link")
         if not file.is_file() or file.stat().st_size != size:
             found = file.stat().st_size if file.is_file() else "no file"
             raise UnsafeFolderError(

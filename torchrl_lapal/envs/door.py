@@ -50,7 +50,6 @@ __all__ = [
     "DOOR_HORIZON",
     "DOOR_OBSERVATION_KEYS",
     "DoorEnv",
-    "JointVelocityController",
     "door_opened",
     "is_door",
     "register_door_envs",
@@ -78,7 +77,9 @@ DOOR_OBSERVATION_KEYS = (
 )
 #: Observation index of the door's hinge angle and robosuite's "door open" threshold (rad).
 HINGE_INDEX, OPEN_ANGLE = 12, 0.3
-#: robosuite 1.3's default arm controller (``controllers/config/default_*.json``).
+#: The paper's arm controller: robosuite 1.3's default joint-velocity controller, with the
+#: gain this project's reference gives for it (kp 0.03, scaled per joint by the actuator's
+#: torque range). robosuite 1.5.2's own ``joint_velocity.json`` has kp 3.0 (``arm_kp=3.0``).
 JOINT_VELOCITY_DEFAULTS = {
     "type": "JOINT_VELOCITY",
     "input_max": 1,
@@ -185,16 +186,18 @@ def _controller_classes():
     return _JointVelocity, _Composite
 
 
-#: Set on first use (robosuite is imported lazily): the fixed joint-velocity controller class.
+# Built on first use (robosuite is imported lazily): the fixed controller and its composite.
 JointVelocityController: Any = None
 _CompositeController: Any = None
 
 
-def door_controller_config(robot: str, arm_controller: str = "JOINT_VELOCITY") -> dict:
+def door_controller_config(
+    robot: str, arm_controller: str = "JOINT_VELOCITY", *, arm_kp: float | None = None
+) -> dict:
     """The composite controller config for ``robot``: ``arm_controller`` on the arm, GRIP gripper.
 
-    ``JOINT_VELOCITY`` uses robosuite 1.3's defaults (:data:`JOINT_VELOCITY_DEFAULTS`);
-    ``JOINT_POSITION`` and ``JOINT_TORQUE`` use robosuite 1.5.2's.
+    ``JOINT_VELOCITY`` uses :data:`JOINT_VELOCITY_DEFAULTS`; ``JOINT_POSITION`` and
+    ``JOINT_TORQUE`` use robosuite 1.5.2's configs. ``arm_kp`` replaces the arm's gain.
     """
     from robosuite.controllers import load_composite_controller_config, load_part_controller_config
 
@@ -211,6 +214,8 @@ def door_controller_config(robot: str, arm_controller: str = "JOINT_VELOCITY") -
             f"arm_controller must be JOINT_VELOCITY, JOINT_POSITION or JOINT_TORQUE, "
             f"got {arm_controller!r}"
         )
+    if arm_kp is not None:
+        arm["kp"] = float(arm_kp)
     arm["gripper"] = gripper
     config["body_parts"] = {"right": arm}
     return config
@@ -226,6 +231,8 @@ class DoorEnv(gymnasium.Env):
         horizon: episode length; the last step is reported as ``truncated``.
         arm_controller: ``"JOINT_VELOCITY"`` (default, the paper's), ``"JOINT_POSITION"``
             or ``"JOINT_TORQUE"``.
+        arm_kp: the arm controller's gain instead of its default (joint velocity:
+            0.03, scaled per joint by the actuator's torque range, as robosuite does).
         gripper: robosuite gripper name, or ``"default"`` for the robot's own.
         reward_shaping: robosuite's shaped reward (default) or the sparse one.
         render_camera: camera of :meth:`render` (``render_mode="rgb_array"``).
@@ -247,6 +254,7 @@ class DoorEnv(gymnasium.Env):
         *,
         horizon: int = DOOR_HORIZON,
         arm_controller: str = "JOINT_VELOCITY",
+        arm_kp: float | None = None,
         gripper: str = "default",
         reward_shaping: bool = True,
         render_mode: str | None = None,
@@ -265,7 +273,7 @@ class DoorEnv(gymnasium.Env):
             "Door",
             robots=robot,
             gripper_types=gripper,
-            controller_configs=door_controller_config(robot, arm_controller),
+            controller_configs=door_controller_config(robot, arm_controller, arm_kp=arm_kp),
             reward_shaping=reward_shaping,
             use_camera_obs=False,
             has_renderer=False,
@@ -296,10 +304,11 @@ class DoorEnv(gymnasium.Env):
         if seed is not None:
             # robosuite 1.5 draws the initial joint noise from env.rng and the door's pose
             # from its placement sampler's own rng: seed both.
-            self._env.rng = np.random.default_rng(seed)
+            joints, placement = np.random.SeedSequence(seed).spawn(2)
+            self._env.rng = np.random.default_rng(joints)
             sampler = getattr(self._env, "placement_initializer", None)
             if sampler is not None:
-                sampler.rng = np.random.default_rng(seed + 1)
+                sampler.rng = np.random.default_rng(placement)
         self._t = 0
         return self._observation(self._env.reset()), {}
 

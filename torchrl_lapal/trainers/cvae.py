@@ -30,10 +30,12 @@ def train_cvae(
     Returns the final reconstruction MSE (per action dimension) and KL, measured
     on the whole demonstration set with the deterministic encoder.
     """
+    demos = demos.select(observation_key, action_key).to(cvae.action_loc.device)
     loss_fn = CVAELoss(cvae, beta=beta)
     loss_fn.set_keys(observation=observation_key, action=action_key)
     buffer = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(demos.shape[0]), batch_size=batch_size
+        storage=LazyTensorStorage(demos.shape[0], device=cvae.action_loc.device),
+        batch_size=batch_size,
     )
     buffer.extend(demos.select(observation_key, action_key))
     optim = torch.optim.Adam(cvae.parameters(), lr=lr)

@@ -215,8 +215,10 @@ class TransferResult:
     def measure(self, row: str) -> float:
         """What the verdicts compare: the fraction of the expert's return where the expert's
         return is positive and random actions score >= 0 (Door), else the normalized return."""
-        positive = self.rows["target_expert"].mean > 0 and self.rows["random"].mean >= 0
-        return self.fraction_of_expert(row) if positive else self.normalized(row)
+        return self.fraction_of_expert(row) if self._positive_returns() else self.normalized(row)
+
+    def _positive_returns(self) -> bool:
+        return self.rows["target_expert"].mean > 0 and self.rows["random"].mean >= 0
 
     def verdicts(
         self, *, transferred_min: float = 0.85, source_max: float = 0.1
@@ -253,8 +255,7 @@ class TransferResult:
             },
             "verdicts": self.verdicts(),
             "verdict_measure": "fraction_of_expert"
-            if self.measure("target_expert") == self.fraction_of_expert("target_expert")
-            and self.rows["random"].mean >= 0
+            if self._positive_returns()
             else "normalized_return",
             "target_cvae": self.cvae_metrics,
             "behaviour_cloning": self.bc_metrics,
