@@ -9,11 +9,11 @@ from torchrl_lapal import FastSACLoss, TaskAwareSACLoss
 from torchrl_lapal.data import collect_demonstrations
 from torchrl_lapal.envs import ArmReachEnv
 from torchrl_lapal.trainers import (
-    ALGORITHMS,
     build_imitation,
     get_algorithm,
     make_expert_policy,
 )
+from torchrl_lapal.trainers.builder import ALGORITHMS
 
 N, LATENT = 3, 2
 

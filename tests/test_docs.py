@@ -31,8 +31,6 @@ CONSTANTS = {
     "TRANSITION_KEYS",
     "LAPAL_MODES",
     "TRANSFER_ROWS",
-    "SuccessFn",
-    "ALGORITHMS",
 }
 
 

@@ -3,7 +3,6 @@
 from torchrl_lapal.envs.arm_reach import ArmReachEnv, ArmReachExpert
 from torchrl_lapal.envs.door import DoorEnv, door_opened, is_door, register_door_envs
 from torchrl_lapal.envs.factory import (
-    SuccessFn,
     env_folder_name,
     is_arm_reach,
     make_base_env,
@@ -19,7 +18,6 @@ __all__ = [
     "DiscriminatorReward",
     "DoorEnv",
     "LatentActionTransform",
-    "SuccessFn",
     "door_opened",
     "env_folder_name",
     "is_arm_reach",

@@ -300,6 +300,7 @@ class DoorEnv(gymnasium.Env):
         )
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Starts an episode; with ``seed``, from the state that seed always gives."""
         super().reset(seed=seed)
         if seed is not None:
             # robosuite 1.5 draws the initial joint noise from env.rng and the door's pose
@@ -313,6 +314,7 @@ class DoorEnv(gymnasium.Env):
         return self._observation(self._env.reset()), {}
 
     def step(self, action):
+        """One 20 Hz control step: ``(state, shaped reward, False, truncated, {"success": ...})``."""
         obs, reward, _, _ = self._env.step(np.asarray(action, dtype=np.float64))
         self._t += 1
         observation = self._observation(obs)
@@ -320,6 +322,7 @@ class DoorEnv(gymnasium.Env):
         return observation, float(reward), False, self._t >= self.horizon, info
 
     def render(self):
+        """The ``render_camera`` view as an ``(height, width, 3)`` uint8 array."""
         if self.render_mode != "rgb_array":
             raise RuntimeError("make the env with render_mode='rgb_array' to render")
         height, width = self.render_size
@@ -327,6 +330,7 @@ class DoorEnv(gymnasium.Env):
         return frame[::-1]  # MuJoCo renders bottom-up
 
     def close(self):
+        """Releases robosuite's simulation."""
         self._env.close()
 
 

@@ -12,7 +12,7 @@ from torchrl.envs import DoubleToFloat, EnvBase, GymEnv, GymWrapper, Transformed
 from torchrl_lapal.envs.arm_reach import ArmReachEnv
 from torchrl_lapal.envs.door import door_opened, is_door
 
-__all__ = ["SuccessFn", "env_folder_name", "is_arm_reach", "make_base_env", "make_success_fn"]
+__all__ = ["env_folder_name", "is_arm_reach", "make_base_env", "make_success_fn"]
 
 #: A per-step success test on a rollout: the ``("next", "observation")`` batch -> bool tensor.
 SuccessFn = Callable[[torch.Tensor], torch.Tensor]

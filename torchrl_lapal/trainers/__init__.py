@@ -6,7 +6,6 @@ from torchrl_lapal.trainers.adversarial import (
     ImitationStep,
 )
 from torchrl_lapal.trainers.builder import (
-    ALGORITHMS,
     GAIL,
     LAPAL_MODES,
     ImitationAlgorithm,
@@ -39,7 +38,6 @@ from torchrl_lapal.trainers.transfer import (
 )
 
 __all__ = [
-    "ALGORITHMS",
     "GAIL",
     "LAPAL_MODES",
     "TRANSFER_ROWS",

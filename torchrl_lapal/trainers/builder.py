@@ -33,7 +33,6 @@ from torchrl_lapal.trainers.cvae import train_cvae
 from torchrl_lapal.trainers.sac import SACUpdater
 
 __all__ = [
-    "ALGORITHMS",
     "GAIL",
     "LAPAL_MODES",
     "ImitationAlgorithm",
