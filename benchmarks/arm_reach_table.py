@@ -1,8 +1,9 @@
 """LAPAL vs GAIL on ArmReach with N joints, several seeds, equal env frames.
 
-Runs ``examples/lapal_sac.py`` once per (N, algo, seed) as separate processes
-(``--jobs`` at a time, each with ``threads`` torch threads), skips runs whose
-``summary.json`` already exists (so an interrupted sweep resumes), then writes:
+Runs one Hydra seed sweep of ``examples/lapal_sac.py`` (``--multirun seed=0,1,2``) per
+(N, algo) as separate processes (``--jobs`` at a time, each with ``threads`` torch
+threads), leaving out seeds whose ``summary.json`` already exists (so an interrupted
+sweep resumes), then writes:
 
 * ``<out>/results.csv``: one row per run (summary fields);
 * ``<out>/curves.csv``: every evaluation of every run (tidy);
@@ -28,12 +29,18 @@ from imitation import ALGO_OPTIONS, example_command, write_tidy  # benchmarks/ i
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_one(out: Path, n: int, algo: str, seed: int, args) -> subprocess.Popen | None:
-    name = f"ArmReach-{n}__{algo}__{seed}"
-    if (out / "runs" / name / "summary.json").is_file():
+def run_seeds(out: Path, n: int, algo: str, seeds: list[int], args) -> subprocess.Popen | None:
+    """One Hydra ``--multirun`` of ``examples/lapal_sac.py`` over the seeds not finished yet."""
+    todo = [
+        s
+        for s in seeds
+        if not (out / "runs" / f"ArmReach-{n}__{algo}__{s}" / "summary.json").is_file()
+    ]
+    if not todo:
         return None
-    cmd = example_command(f"ArmReach-{n}", algo, seed, out, name, args)
-    log = open(out / "runs" / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+    name = f"ArmReach-{n}__{algo}__${{seed}}"  # Hydra fills in each run's seed
+    cmd = example_command(f"ArmReach-{n}", algo, todo, out, name, args)
+    log = open(out / "runs" / f"ArmReach-{n}__{algo}.log", "w")  # noqa: SIM115 - closed with the process
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
 
 
@@ -114,19 +121,22 @@ def main() -> None:
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "arm_reach")
-    p.add_argument("overrides", nargs="*", help="extra key=value options for lapal_sac.py")
+    p.add_argument("overrides", nargs="*", help="extra group.key=value overrides for lapal_sac.py")
     args = p.parse_args()
     (args.out / "runs").mkdir(parents=True, exist_ok=True)
-    todo = [(n, a, s) for s in args.seeds for n in args.joints for a in args.algos]
+    todo = [(n, a) for n in args.joints for a in args.algos]
     running: list[subprocess.Popen] = []
     t0 = time.time()
-    for n, algo, seed in todo:
+    for n, algo in todo:  # each (N, algo) sweeps its seeds in one process, --jobs at a time
         while len(running) >= args.jobs:
             running = [r for r in running if r.poll() is None]
             time.sleep(2)
-        proc = run_one(args.out, n, algo, seed, args)
+        proc = run_seeds(args.out, n, algo, args.seeds, args)
         if proc is not None:
-            print(f"[{time.time() - t0:7.0f}s] started ArmReach-{n} {algo} seed {seed}", flush=True)
+            print(
+                f"[{time.time() - t0:7.0f}s] started ArmReach-{n} {algo} seeds {args.seeds}",
+                flush=True,
+            )
             running.append(proc)
     for r in running:
         r.wait()

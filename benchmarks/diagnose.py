@@ -46,6 +46,7 @@ from torchrl_lapal.data import load_checkpoint
 from torchrl_lapal.data.demonstrations import load_demonstrations
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.discriminator import Discriminator
+from torchrl_lapal.trainers.configs import flat_config
 
 NOISE = (0.05, 0.1, 0.2)
 
@@ -58,7 +59,7 @@ def load_run(run: Path) -> tuple[dict, ActionCVAE, Discriminator, dict]:
             raise FileNotFoundError(
                 f"{f} not found: is {run} a run folder of examples/lapal_sac.py?"
             )
-    config = json.loads(config_file.read_text())
+    config = flat_config(json.loads(config_file.read_text()))
     ckpt = load_checkpoint(ckpt_file)
     if config.get("algo") != "lapal" or "cvae" not in ckpt:
         raise ValueError(

@@ -19,13 +19,16 @@ import csv
 import json
 from pathlib import Path
 
+from torchrl_lapal.trainers.configs import flat_config
+
 
 def read_run(folder: Path) -> tuple[str, list[dict]]:
-    config = json.loads((folder / "config.json").read_text())
-    controller = json.loads(config.get("env_kwargs") or "{}").get(
-        "arm_controller", "JOINT_VELOCITY"
-    )
-    label = f"{config['env']} ({controller})"
+    config = flat_config(json.loads((folder / "config.json").read_text()))
+    kwargs = config.get("env_kwargs") or {}
+    label = f"{config['env']} ({kwargs.get('arm_controller', 'JOINT_VELOCITY')}"
+    if "arm_kp" in kwargs:
+        label += f", kp {kwargs['arm_kp']:g}"
+    label += ")"
     with open(folder / "eval.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     return label, rows

@@ -10,7 +10,7 @@ Usage::
     python benchmarks/imitation.py report --out benchmarks/mujoco/halfcheetah --budgets 100000 300000
 
 ``--algos`` picks among ``lapal`` (task-agnostic), ``lapal_task_aware`` and ``gail``, and
-two oracle references trained on the env's own reward (``env_reward=true``, no
+two oracle references trained on the env's own reward (``sac.env_reward=true``, no
 discriminator): ``sac_env_reward`` (SAC on env actions: how far the budget takes an
 agent that knows the reward) and ``lapal_env_reward`` (SAC on the frozen CVAE's latent
 actions: what the latent action space allows). They are drawn dashed.
@@ -21,7 +21,8 @@ return_mean, return_std, normalized_return). ``report`` reads only those two CSV
 and writes ``<out>/curves.png`` and ``<out>/table.md``; at each budget a run counts
 with its last evaluation at or before the budget, and runs that have not reached
 the budget yet are left out of that column (its ``n`` says how many seeds count).
-Extra ``key=value`` arguments after ``run``'s options go to ``examples/lapal_sac.py``.
+Extra ``group.key=value`` arguments after ``run``'s options go to ``examples/lapal_sac.py``
+(Hydra overrides, e.g. ``discriminator.gradient_penalty=10``).
 """
 
 from __future__ import annotations
@@ -57,29 +58,35 @@ ALGO_OPTIONS = {
     "lapal": ["algo=lapal", "mode=task_agnostic"],
     "lapal_task_aware": ["algo=lapal", "mode=task_aware"],
     "gail": ["algo=gail"],
-    "sac_env_reward": ["algo=gail", "env_reward=true"],
-    "lapal_env_reward": ["algo=lapal", "mode=task_agnostic", "env_reward=true"],
+    "sac_env_reward": ["algo=gail", "sac.env_reward=true"],
+    "lapal_env_reward": ["algo=lapal", "mode=task_agnostic", "sac.env_reward=true"],
 }
 
 
 def example_command(
-    env: str, algo: str, seed: int, out: Path, name: str, args, *extra: str
+    env: str, algo: str, seed: int | list[int], out: Path, name: str, args, *extra: str
 ) -> list[str]:
-    """The ``examples/lapal_sac.py`` command of one run (``args``: frames, eval_every, threads, overrides)."""
+    """The ``examples/lapal_sac.py`` command of one run (``args``: frames, eval_every, threads, overrides).
+
+    A list of seeds gives one Hydra ``--multirun`` sweep over them; ``name`` may then
+    hold ``${seed}``, which each run fills with its own seed.
+    """
     if algo not in ALGO_OPTIONS:
         raise ValueError(f"unknown algo {algo!r}; expected one of {sorted(ALGO_OPTIONS)}")
+    sweep = isinstance(seed, list)
+    seeds = ["--multirun", "seed=" + ",".join(map(str, seed))] if sweep else [f"seed={seed}"]
     return [
         sys.executable,
         str(ROOT / "examples" / "lapal_sac.py"),
+        *seeds,
         f"env={env}",
         *ALGO_OPTIONS[algo],
-        f"seed={seed}",
-        f"total_frames={args.frames}",
-        f"eval_every_frames={args.eval_every}",
-        f"threads={args.threads}",
-        "progress=false",
-        f"run_dir={out / 'runs'}",
-        f"exp_name={name}",
+        f"collector.total_frames={args.frames}",
+        f"eval.every_frames={args.eval_every}",
+        f"compute.threads={args.threads}",
+        "run.progress=false",
+        f"run.dir={out / 'runs'}",
+        f"run.name={name}",
         *extra,
         *args.overrides,
     ]
@@ -90,7 +97,7 @@ def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen 
     run = out / "runs" / name
     if (run / "summary.json").is_file():
         return None
-    resume = ["resume=true"] if (run / "checkpoint.pt").is_file() else []  # crashed: continue
+    resume = ["run.resume=true"] if (run / "checkpoint.pt").is_file() else []  # crashed: continue
     cmd = example_command(env, algo, seed, out, name, args, *resume)
     log = open(out / "runs" / f"{name}.log", "a")  # noqa: SIM115 - closed with the process
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
@@ -311,7 +318,9 @@ def main(argv=None) -> None:
     r.add_argument("--jobs", type=int, default=1, help="runs at a time")
     r.add_argument("--threads", type=int, default=2, help="torch threads per run")
     r.add_argument("--out", type=Path, required=True)
-    r.add_argument("overrides", nargs="*", help="key=value options for examples/lapal_sac.py")
+    r.add_argument(
+        "overrides", nargs="*", help="group.key=value overrides for examples/lapal_sac.py"
+    )
     q = sub.add_parser("report", help="figure and table from <out>/curves.csv")
     q.add_argument("--out", type=Path, required=True)
     q.add_argument("--budgets", type=int, nargs="*", default=None)

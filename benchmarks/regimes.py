@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/regimes.py run --env HalfCheetah-v5 --minutes 20 --out benchmarks/regimes \\
-        expert_path=experts/halfcheetah/expert demos_path=demos/halfcheetah
+        env.expert_path=experts/halfcheetah/expert demos.path=demos/halfcheetah
     python benchmarks/regimes.py report --out benchmarks/regimes
 
 ``run`` starts both regimes of ``examples/lapal_sac.py`` at the same time, one torch
@@ -30,8 +30,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 REGIMES = {
-    "8envs_utd0.125": ["num_envs=8", "utd=0.125"],
-    "1env_utd1": ["num_envs=1", "utd=1"],
+    "8envs_utd0.125": ["collector.num_envs=8", "sac.utd=0.125"],
+    "1env_utd1": ["collector.num_envs=1", "sac.utd=1"],
 }
 
 
@@ -45,13 +45,13 @@ def cmd_run(args) -> None:
             f"env={args.env}",
             f"algo={args.algo}",
             f"seed={args.seed}",
-            "threads=1",
-            "total_frames=100000000",
-            f"max_wall_s={args.minutes * 60}",
-            "frames_per_batch=64",
-            "progress=false",
-            f"run_dir={args.out / 'runs'}",
-            f"exp_name={name}",
+            "compute.threads=1",
+            "collector.total_frames=100000000",
+            f"collector.max_wall_s={args.minutes * 60}",
+            "collector.frames_per_batch=64",
+            "run.progress=false",
+            f"run.dir={args.out / 'runs'}",
+            f"run.name={name}",
             *options,
             *args.overrides,
         ]

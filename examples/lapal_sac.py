@@ -5,41 +5,43 @@ Usage::
     python examples/lapal_sac.py                      # task-agnostic LAPAL on ArmReach (10 joints)
     python examples/lapal_sac.py algo=gail seed=1     # the GAIL baseline on identical code
     python examples/lapal_sac.py mode=task_aware      # task-aware LAPAL (encoder and decoder train)
-    python examples/lapal_sac.py env=ArmReach-30 total_frames=60000 latent_dim=2
-    python examples/lapal_sac.py env=HalfCheetah-v5 expert_path=experts/halfcheetah
-    python examples/lapal_sac.py --help               # every option with its default
+    python examples/lapal_sac.py env=ArmReach-30 collector.total_frames=60000 cvae.latent_dim=2
+    python examples/lapal_sac.py env=HalfCheetah-v5   # the preset names the committed expert
+    python examples/lapal_sac.py --multirun seed=0,1,2  # a seed sweep, one run after another
+    python examples/lapal_sac.py --help               # every option with its default and help
 
-Everything lands in ``<run_dir>/<env>__<algo>__<seed>__<time>/``: ``config.json``,
-``eval.csv``, CSV logs (or wandb with ``logger=wandb``), ``learning_curve.png``,
-``checkpoint.pt`` and ``summary.json``. ``exp_name=<name> resume=true`` continues a
+The configuration is ``examples/configs/lapal_sac.yaml`` (groups ``env``, ``demos``,
+``collector``, ``cvae``, ``discriminator``, ``sac``, ``task_aware``, ``eval``,
+``compute``, ``logger``, ``run``), checked against
+:class:`torchrl_lapal.trainers.configs.LapalSACConfig`; ``env=<preset>`` picks a file of
+``examples/configs/env/``.
+
+Everything lands in ``<run.dir>/<env>__<algo>__<seed>__<time>/``: ``config.json``,
+``eval.csv``, CSV logs (or wandb with ``logger.backend=wandb``), ``learning_curve.png``,
+``checkpoint.pt`` and ``summary.json``. ``run.name=<name> run.resume=true`` continues a
 crashed run from its last checkpoint (networks, optimisers, frame counters, torch
-RNG state and curve) and, with ``save_replay=true`` (default), the filled part of the
+RNG state and curve) and, with ``run.save_replay=true`` (default), the filled part of the
 agent replay buffer (``replay/``: a snapshot, then each checkpoint appends only the
 transitions written since, each write crash-safe). A resumed
 run still draws new episodes and new random numbers, so it is not bit-identical to an
-uninterrupted one; with ``save_replay=false`` it refills an empty buffer instead.
+uninterrupted one; with ``run.save_replay=false`` it refills an empty buffer instead.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
-import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
 from torchrl_lapal.data import (
-    collect_demonstrations,
     episode_returns,
     load_checkpoint,
-    load_demonstrations,
+    load_or_collect_demonstrations,
     restore_replay,
     save_checkpoint,
     save_cvae,
-    save_demonstrations,
     save_policy,
     save_replay_buffer,
 )
@@ -56,153 +58,62 @@ from torchrl_lapal.trainers import (
     make_logger,
     random_policy,
 )
-from torchrl_lapal.utils import option, run_cli, set_matmul_precision
+from torchrl_lapal.trainers.configs import LapalSACConfig, hydra_main, to_dict
+from torchrl_lapal.utils import set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
 
-#: The Config fields that go to build_imitation under the same names.
-BUILD_OPTIONS = (
-    "latent_dim",
-    "cvae_iterations",
-    "cvae_beta",
-    "cvae_lr",
-    "actor_cells",
-    "critic_cells",
-    "sac_loss",
-    "alpha_init",
-    "gamma",
-    "tau",
-    "lr",
-    "decoder_lr",
-    "encoder_lr",
-    "consistency_weight",
-    "disc_lr",
-    "disc_every_frames",
-    "reward_form",
-    "gradient_penalty",
-    "spectral_norm",
-    "env_reward",
-    "batch_size",
-    "buffer_size",
-    "utd",
-    "compile_mode",
-    "device",
-)
+
+def build_options(cfg: LapalSACConfig) -> dict:
+    """The config's values under the names :func:`build_imitation` takes."""
+    sac, cvae, disc, aware = cfg.sac, cfg.cvae, cfg.discriminator, cfg.task_aware
+    return {
+        "latent_dim": cvae.latent_dim,
+        "cvae_iterations": cvae.iterations,
+        "cvae_beta": cvae.beta,
+        "cvae_lr": cvae.lr,
+        "actor_cells": tuple(sac.actor_cells),
+        "critic_cells": tuple(sac.critic_cells),
+        "sac_loss": sac.loss,
+        "alpha_init": sac.alpha_init,
+        "gamma": sac.gamma,
+        "tau": sac.tau,
+        "lr": sac.lr,
+        "batch_size": sac.batch_size,
+        "buffer_size": sac.buffer_size,
+        "utd": sac.utd,
+        "env_reward": sac.env_reward,
+        "decoder_lr": aware.decoder_lr,
+        "encoder_lr": aware.encoder_lr,
+        "consistency_weight": aware.consistency_weight,
+        "disc_lr": disc.lr,
+        "disc_every_frames": disc.every_frames,
+        "reward_form": disc.reward_form,
+        "gradient_penalty": disc.gradient_penalty,
+        "spectral_norm": disc.spectral_norm,
+        "compile_mode": cfg.compute.compile_mode,
+        "device": cfg.device,
+    }
 
 
-@dataclass
-class Config:
-    algo: str = option("lapal", "lapal (latent actions, see mode) or gail (no latent space)")
-    mode: str = option(
-        "task_agnostic",
-        "LAPAL mode: task_agnostic (frozen CVAE) or task_aware (encoder trained with the "
-        "discriminator, decoder with the policy, critic on env actions)",
-    )
-    consistency_weight: float = option(
-        1.0, "task-aware: weight of the encoder/decoder expert-reconstruction terms (0: none)"
-    )
-    encoder_lr: float | None = option(None, "task-aware: encoder learning rate (default disc_lr)")
-    decoder_lr: float | None = option(None, "task-aware: decoder learning rate (default lr)")
-    env_reward: bool = option(
-        False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
-    )
-    env: str = option("ArmReach", "ArmReach, ArmReach-<N> or a gymnasium id such as HalfCheetah-v5")
-    num_joints: int = option(10, "ArmReach joints when env=ArmReach")
-    env_kwargs: str = option("{}", "JSON dict of extra env constructor arguments")
-    expert_path: str | None = option(None, "expert policy file (save_policy) for non-ArmReach envs")
-    seed: int = option(0, "seed of torch, envs and demos")
-    device: str = option("cpu", "torch device of networks, replay storage and sampling (cpu, cuda)")
-    sac_loss: str = option(
-        "fast", "fast (FastSACLoss, batched critics) or torchrl (torchrl.objectives.SACLoss)"
-    )
-    compile: str = option(
-        "auto",
-        "compile the whole SAC step and the discriminator update: auto (fall back to eager), "
-        "true, false",
-    )
-    compile_mode: str | None = option(
-        None, "torch.compile mode, e.g. reduce-overhead (CUDA graphs on a GPU)"
-    )
-    threads: int = option(2, "torch CPU threads")
-    matmul_precision: str = option(
-        "ieee",
-        "float32 matmul precision: ieee (full float32), bf16 (CPU oneDNN bf16 products with "
-        "float32 accumulation, AVX512-BF16/AMX CPUs) or tf32 (CUDA)",
-    )
-    num_demos: int = option(64, "expert episodes")
-    demos_path: str | None = option(
-        None, "demonstrations folder, loaded if it exists, else written (default <run>/demos)"
-    )
-    demo_noise: float = option(
-        0.03, "ArmReach demonstrator's task-space noise (fraction of reach per step)"
-    )
-    max_episode_steps: int = option(1000, "rollout cap for demos and evaluation")
-    total_frames: int = option(30_000, "env frames of adversarial training")
-    max_wall_s: float | None = option(
-        None, "stop (evaluate, checkpoint, summarise) once the run has taken this many seconds"
-    )
-    num_envs: int = option(8, "envs stepped together by the collector")
-    frames_per_batch: int = option(64, "frames per collector batch")
-    utd: float = option(1.0, "SAC updates per env frame")
-    init_random_frames: int = option(
-        2_000, "uniform random (latent) actions before the policy acts"
-    )
-    batch_size: int = option(256, "SAC and discriminator batch size")
-    buffer_size: int = option(1_000_000, "agent replay buffer capacity")
-    gamma: float = option(0.99, "discount")
-    tau: float = option(0.005, "target network soft-update rate")
-    lr: float = option(3e-4, "actor, critic and alpha learning rate")
-    alpha_init: float = option(0.05, "initial SAC entropy coefficient (tuned automatically after)")
-    actor_cells: tuple[int, ...] = option((256, 256, 256), "actor hidden sizes (paper)")
-    critic_cells: tuple[int, ...] = option((256, 256), "critic hidden sizes (paper)")
-    latent_dim: int = option(4, "latent action dimension (paper: 4)")
-    cvae_iterations: int = option(4_000, "CVAE pre-training steps (authors: 100k on MuJoCo)")
-    cvae_beta: float = option(1e-3, "KL weight of the CVAE")
-    cvae_lr: float = option(3e-4, "CVAE learning rate")
-    disc_lr: float = option(3e-4, "discriminator learning rate (paper: 3e-5 over 6M frames)")
-    disc_every_frames: int = option(4, "env frames per discriminator update (paper: 256)")
-    reward_form: str = option(
-        "log_d", "log_d (log D, authors' configs), gail (-log(1-D)) or airl (logit)"
-    )
-    gradient_penalty: float = option(0.0, "discriminator gradient-penalty weight")
-    spectral_norm: bool = option(False, "spectral norm on the discriminator")
-    eval_every_frames: int = option(5_000, "env frames between evaluations")
-    eval_episodes: int = option(32, "deterministic episodes per evaluation")
-    logger: str = option("csv", "csv, wandb or none")
-    wandb_mode: str = option("offline", "offline or online (logger=wandb)")
-    run_dir: str = option("runs", "parent folder of run folders")
-    exp_name: str | None = option(None, "run folder name (default <env>__<algo>__<seed>__<time>)")
-    resume: bool = option(False, "continue <run_dir>/<exp_name> from its checkpoint.pt")
-    progress: bool = option(True, "progress bars")
-    save_replay: bool = option(
-        True, "write the replay buffer (<run>/replay) with each checkpoint, restored on resume"
-    )
-
-
-def main(cfg: Config) -> dict:
+def main(cfg: LapalSACConfig) -> dict:
     algorithm = get_algorithm(cfg.algo, cfg.mode)  # the one place the variant is decided
-    if algorithm.trains_cvae and cfg.sac_loss != "fast":
-        raise ValueError("mode=task_aware needs sac_loss=fast (TaskAwareSACLoss)")
-    if cfg.sac_loss not in ("fast", "torchrl"):
-        raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {cfg.sac_loss!r}")
     label = algorithm.label
-    if cfg.env_reward:  # the oracle diagnostic: SAC on the env's reward, in env or latent actions
+    if (
+        cfg.sac.env_reward
+    ):  # the oracle diagnostic: SAC on the env's reward, in env or latent actions
         label = "sac_env_reward" if cfg.algo == "gail" else f"{label}_env_reward"
-    compile_flags = {"auto": "auto", "true": True, "false": False}
-    if str(cfg.compile).lower() not in compile_flags:
-        raise ValueError(f"compile must be auto, true or false, got {cfg.compile!r}")
-    if cfg.resume and not cfg.exp_name:
-        raise ValueError("resume=true needs exp_name=<the run folder to continue>")
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    set_matmul_precision(cfg.matmul_precision)
+    torch.set_num_threads(cfg.compute.threads)
+    set_matmul_precision(cfg.compute.matmul_precision)
     t_start = time.time()
-    name = cfg.exp_name or f"{cfg.env}__{label}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-    run = Path(cfg.run_dir) / name
-    if cfg.resume and not (run / "checkpoint.pt").is_file():
+    env_name = cfg.env.name
+    name = cfg.run.name or f"{env_name}__{label}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    run = Path(cfg.run.dir) / name
+    if cfg.run.resume and not (run / "checkpoint.pt").is_file():
         raise FileNotFoundError(
-            f"resume=true but there is no {run / 'checkpoint.pt'} to resume from"
+            f"run.resume=true but there is no {run / 'checkpoint.pt'} to resume from"
         )
-    ckpt = load_checkpoint(run / "checkpoint.pt") if cfg.resume else None
+    ckpt = load_checkpoint(run / "checkpoint.pt") if cfg.run.resume else None
     wall_before = float(ckpt.get("wall_s", 0.0)) if ckpt is not None else 0.0
 
     def run_seconds() -> float:
@@ -212,46 +123,42 @@ def main(cfg: Config) -> dict:
     start_frames = ckpt["frames"] if ckpt is not None else 0
     run.mkdir(parents=True, exist_ok=True)
     config_file = f"config.resume-{start_frames}.json" if ckpt is not None else "config.json"
-    (run / config_file).write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+    (run / config_file).write_text(json.dumps(to_dict(cfg), indent=2))
     logger = make_logger(
-        cfg.logger, run, name, wandb_mode=cfg.wandb_mode, config=dataclasses.asdict(cfg)
+        cfg.logger.backend, run, name, wandb_mode=cfg.logger.wandb_mode, config=to_dict(cfg)
     )
     env_kw = {
-        "num_joints": cfg.num_joints,
+        "num_joints": cfg.env.num_joints,
         "device": cfg.device,
-        "env_kwargs": json.loads(cfg.env_kwargs),
+        "env_kwargs": dict(cfg.env.kwargs),
     }
-    batched = is_arm_reach(cfg.env)  # ArmReach runs many episodes as one batched env
+    batched = is_arm_reach(env_name)  # ArmReach runs many episodes as one batched env
+    max_steps = cfg.env.max_episode_steps
 
     # ---- expert, demonstrations and reference returns --------------------------------
     demo_env = make_base_env(
-        cfg.env, num_envs=cfg.num_demos if batched else 1, seed=cfg.seed + 1000, **env_kw
+        env_name, num_envs=cfg.demos.num if batched else 1, seed=cfg.seed + 1000, **env_kw
     )
-    expert = make_expert_policy(cfg.env, demo_env, cfg.expert_path, noise_std=cfg.demo_noise)
+    expert = make_expert_policy(env_name, demo_env, cfg.env.expert_path, noise_std=cfg.demos.noise)
     action_spec = demo_env.action_spec
-    demos_dir = Path(cfg.demos_path) if cfg.demos_path else run / "demos"
-    if (demos_dir / "demonstrations.json").is_file():  # cached: validated on load
-        demos = load_demonstrations(demos_dir, action_dim=action_spec.shape[-1])
-    else:
-        demos = collect_demonstrations(
-            demo_env, expert, cfg.num_demos, max_steps=cfg.max_episode_steps
-        )
-        save_demonstrations(
-            demos,
-            demos_dir,
-            metadata={
-                "env": cfg.env,
-                "seed": cfg.seed + 1000,
-                "expert": cfg.expert_path or "ArmReachExpert",
-                "demo_noise": cfg.demo_noise,
-                "mean_return": float(episode_returns(demos).mean()),
-            },
-        )
+    demos, _ = load_or_collect_demonstrations(
+        cfg.demos.path or run / "demos",
+        demo_env,
+        expert,
+        cfg.demos.num,
+        max_steps=max_steps,
+        metadata={
+            "env": env_name,
+            "seed": cfg.seed + 1000,
+            "expert": cfg.env.expert_path or "ArmReachExpert",
+            "demo_noise": cfg.demos.noise,
+        },
+    )
     obs_dim = demos["observation"].shape[-1]
     eval_base = make_base_env(
-        cfg.env, num_envs=cfg.eval_episodes if batched else 1, seed=cfg.seed + 2000, **env_kw
+        env_name, num_envs=cfg.eval.episodes if batched else 1, seed=cfg.seed + 2000, **env_kw
     )
-    eval_kw = {"num_episodes": cfg.eval_episodes, "max_steps": cfg.max_episode_steps}
+    eval_kw = {"num_episodes": cfg.eval.episodes, "max_steps": max_steps}
     if ckpt is not None:  # the first run's references, so resumed rows stay comparable
         references = ckpt["expert_return"], ckpt["random_return"]
     else:
@@ -268,16 +175,16 @@ def main(cfg: Config) -> dict:
     # ---- the imitation run: CVAE (LAPAL), SAC, discriminator, replay ------------------
     # A resumed run draws new episodes: its collection env is seeded past the first run's.
     collect_base = make_base_env(
-        cfg.env, num_envs=cfg.num_envs, seed=cfg.seed + start_frames, **env_kw
+        env_name, num_envs=cfg.collector.num_envs, seed=cfg.seed + start_frames, **env_kw
     )
     run_parts = build_imitation(
         algorithm,
         demos,
         action_spec,
         cvae_state=ckpt.get("cvae") if ckpt is not None else None,
-        progress=cfg.progress,
-        compile=compile_flags[str(cfg.compile).lower()],
-        **{name: getattr(cfg, name) for name in BUILD_OPTIONS},
+        progress=cfg.run.progress,
+        compile=cfg.compute.compile_flag,
+        **build_options(cfg),
     )
     if run_parts.cvae_metrics:
         log(logger, {f"cvae/{k}": v for k, v in run_parts.cvae_metrics.items()}, 0)
@@ -304,15 +211,15 @@ def main(cfg: Config) -> dict:
         collect_env,
         actor,
         frames=frames,
-        total_frames=cfg.total_frames,
-        frames_per_batch=cfg.frames_per_batch,
-        init_random_frames=cfg.init_random_frames,
+        total_frames=cfg.collector.total_frames,
+        frames_per_batch=cfg.collector.frames_per_batch,
+        init_random_frames=cfg.collector.init_random_frames,
         resumed=ckpt is not None,
         device=cfg.device,
     )
 
     # ---- training loop: collect, store, update (discriminator schedule + SAC), evaluate ----
-    success_fn = make_success_fn(cfg.env)
+    success_fn = make_success_fn(env_name)
 
     def evaluate_and_record(at_frames: int) -> float:
         """Evaluates the policy, appends it to the curve, returns the mean return."""
@@ -352,7 +259,7 @@ def main(cfg: Config) -> dict:
         }
         state.update(wall_s=run_seconds(), expert_return=references[0], random_return=references[1])
         save_checkpoint(run / "checkpoint.pt", state)
-        if cfg.save_replay:
+        if cfg.run.save_replay:
             save_replay_buffer(replay, run / "replay", frames=loop.frames)
 
     loop = OffPolicyLoop(
@@ -361,18 +268,15 @@ def main(cfg: Config) -> dict:
         step,  # discriminator schedule, current-D rewards, SAC
         on_evaluate,
         frames=frames,
-        total_frames=cfg.total_frames,
-        learning_starts=OffPolicyLoop.learning_starts_after(
-            frames,
-            resumed=ckpt is not None,
-            restored_rows=restored,
-            init_random_frames=cfg.init_random_frames,
-        ),
-        utd=cfg.utd,
-        eval_every_frames=cfg.eval_every_frames,
-        max_wall_s=cfg.max_wall_s,
+        total_frames=cfg.collector.total_frames,
+        init_random_frames=cfg.collector.init_random_frames,
+        resumed=ckpt is not None,
+        restored_rows=restored,
+        utd=cfg.sac.utd,
+        eval_every_frames=cfg.eval.every_frames,
+        max_wall_s=cfg.collector.max_wall_s,
         run_seconds=run_seconds,
-        progress=cfg.progress,
+        progress=cfg.run.progress,
         desc=f"{label} SAC",
     ).run()
     frames = loop.frames
@@ -382,7 +286,7 @@ def main(cfg: Config) -> dict:
     summary = {
         "algo": label,
         "mode": cfg.mode if cfg.algo == "lapal" else None,
-        "env": cfg.env,
+        "env": env_name,
         "seed": cfg.seed,
         "env_frames": frames,
         "sac_updates": sac_step.num_updates,
@@ -397,20 +301,24 @@ def main(cfg: Config) -> dict:
         "normalized_return": curve.normalized(final),
         "best_normalized_return": max(curve.normalized(r) for _, r, _ in curve.rows),
         "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}, "
-        f"{cfg.matmul_precision} matmuls",
-        "sac_loss": cfg.sac_loss,
+        f"{cfg.compute.matmul_precision} matmuls",
+        "sac_loss": cfg.sac.loss,
         "compiled": sac_step.compiled,
         "discriminator_compiled": updater.compiled,
         "resumed": ckpt is not None,
         "final_success_rate": curve.success[-1],
     }
     # The final policy (and latent space) as weights + JSON, for examples/transfer.py.
-    meta = {"env": cfg.env, "env_kwargs": env_kw["env_kwargs"], "algo": label, "frames": frames}
+    meta = {"env": env_name, "env_kwargs": env_kw["env_kwargs"], "algo": label, "frames": frames}
     save_policy(
-        actor, run / "policy", observation_dim=obs_dim, num_cells=cfg.actor_cells, metadata=meta
+        actor,
+        run / "policy",
+        observation_dim=obs_dim,
+        num_cells=tuple(cfg.sac.actor_cells),
+        metadata=meta,
     )
     if cvae is not None:
-        save_cvae(cvae, run / "cvae", metadata={**meta, "cvae_beta": cfg.cvae_beta})
+        save_cvae(cvae, run / "cvae", metadata={**meta, "cvae_beta": cfg.cvae.beta})
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     plot_learning_curve(run / "eval.csv", run / "learning_curve.png", title=name)
     print(json.dumps(summary, indent=2))
@@ -424,4 +332,4 @@ def log(logger, metrics: dict, step: int) -> None:
 
 
 if __name__ == "__main__":
-    run_cli(Config(), main, __doc__, sys.argv[1:])
+    hydra_main("lapal_sac", LapalSACConfig, main, __doc__, str(Path(__file__).parent / "configs"))()

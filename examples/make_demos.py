@@ -3,30 +3,32 @@
 Usage::
 
     python examples/make_demos.py env=HalfCheetah-v5        # experts/halfcheetah/expert -> demos/halfcheetah
-    python examples/make_demos.py env=Walker2d-v5 seed=3 num_demos=64
+    python examples/make_demos.py env=Walker2d-v5 seed=3 num=64
+    python examples/make_demos.py env=Door-Panda-v0         # experts/door-panda/expert, 500 steps
     python examples/make_demos.py --help
 
-Writes ``<out_dir>`` (default ``demos/<env>``) with :func:`torchrl_lapal.data.save_demonstrations`
+The configuration is ``examples/configs/make_demos.yaml`` (the expert is
+``env.expert_path``, which the env presets set), checked against
+:class:`torchrl_lapal.trainers.configs.DemosScriptConfig`.
+
+Writes ``<out_dir>`` (default ``demos/<env folder>``) with :func:`torchrl_lapal.data.save_demonstrations`
 (memory-mapped tensors, ``demonstrations.json`` with dtypes, SHA-256 checksums and the
-metadata below); ``examples/lapal_sac.py demos_path=<out_dir>`` loads and validates it.
+metadata below); ``examples/lapal_sac.py demos.path=<out_dir>`` loads and validates it.
 The same seed gives the same episodes (the expert acts deterministically; the envs'
 initial states come from the seed).
 
 Horizons follow the authors: every episode lasts the env's 1000 steps. Walker2d, Ant
-and Humanoid are made with ``terminate_when_unhealthy=False`` (the default
-``env_kwargs`` here), so an expert that falls keeps its episode instead of ending it
+and Humanoid are made with ``terminate_when_unhealthy=False`` (added to ``env.kwargs``
+unless it sets the key), so an expert that falls keeps its episode instead of ending it
 early; that removes absorbing states from the data, and with them the reward bias a
 discriminator reward has at variable-length episode ends. HalfCheetah never
-terminates. The imitation runs use the same kwargs (pass them as ``env_kwargs``).
+terminates. The imitation runs use the same kwargs (``+env.kwargs.terminate_when_unhealthy=false``).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
-import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -38,25 +40,10 @@ from torchrl_lapal.data import (
     save_demonstrations,
 )
 from torchrl_lapal.envs import env_folder_name, make_base_env, make_success_fn
-from torchrl_lapal.utils import option, run_cli
+from torchrl_lapal.trainers.configs import DemosScriptConfig, hydra_main, to_dict
 
 FIXED_HORIZON_KWARGS = {"terminate_when_unhealthy": False}
 TERMINATING_ENVS = ("Walker2d", "Ant", "Humanoid", "Hopper")
-
-
-@dataclass
-class Config:
-    env: str = option("HalfCheetah-v5", "gymnasium env id")
-    env_kwargs: str | None = option(
-        None, "JSON gymnasium.make kwargs (default: terminate_when_unhealthy=false where it exists)"
-    )
-    expert_path: str | None = option(None, "expert policy (default experts/<env>/expert)")
-    num_demos: int = option(64, "deterministic expert episodes")
-    seed: int = option(0, "seed of the envs' initial states")
-    num_envs: int = option(8, "envs stepped together")
-    max_steps: int = option(1000, "episode length cap")
-    out_dir: str | None = option(None, "output folder (default demos/<env>)")
-    threads: int = option(2, "torch CPU threads")
 
 
 def default_env_kwargs(env: str) -> dict:
@@ -74,38 +61,39 @@ def demo_success_rate(demos, success_fn) -> float | None:
     return float((per_episode > 0).double().mean())
 
 
-def main(cfg: Config) -> dict:
+def main(cfg: DemosScriptConfig) -> dict:
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     t0 = time.time()
-    short = env_folder_name(cfg.env)
-    expert_path = Path(cfg.expert_path or Path("experts") / short / "expert")
+    name = cfg.env.name
+    short = env_folder_name(name)
+    expert_path = Path(cfg.env.expert_path or Path("experts") / short / "expert")
     out = Path(cfg.out_dir or Path("demos") / short)
     if (out / "demonstrations.json").is_file():
         raise FileExistsError(f"{out} already holds demonstrations; pass another out_dir")
-    env_kwargs = (
-        json.loads(cfg.env_kwargs) if cfg.env_kwargs is not None else default_env_kwargs(cfg.env)
-    )
+    env_kwargs = {**default_env_kwargs(name), **cfg.env.kwargs}
     expert = load_policy(expert_path)
-    env = make_base_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, env_kwargs=env_kwargs)
-    demos = collect_demonstrations(env, expert, cfg.num_demos, max_steps=cfg.max_steps)
+    env = make_base_env(name, num_envs=cfg.num_envs, seed=cfg.seed, env_kwargs=env_kwargs)
+    demos = collect_demonstrations(env, expert, cfg.num, max_steps=cfg.env.max_episode_steps)
     returns = episode_returns(demos)
     lengths = torch.bincount(demos["episode"].reshape(-1))
-    expert_info_file = expert_path.with_suffix(".json")
+    expert_info_file = (
+        expert_path / "expert.json" if expert_path.is_dir() else expert_path.with_suffix(".json")
+    )
     metadata = {
-        "env": cfg.env,
+        "env": name,
         "env_kwargs": env_kwargs,
         "expert": str(expert_path),
         "expert_metadata": json.loads(expert_info_file.read_text()),
         "seed": cfg.seed,
-        "num_episodes": cfg.num_demos,
+        "num_episodes": cfg.num,
         "episode_length_min": int(lengths.min()),
         "episode_length_max": int(lengths.max()),
         "return_mean": float(returns.mean()),
         "return_std": float(returns.std(unbiased=False)),
-        "success_rate": demo_success_rate(demos, make_success_fn(cfg.env)),
+        "success_rate": demo_success_rate(demos, make_success_fn(name)),
         "deterministic": True,
-        "config": dataclasses.asdict(cfg),
+        "config": to_dict(cfg),
         "wall_s": round(time.time() - t0, 1),
     }
     save_demonstrations(demos, out, metadata=metadata)
@@ -115,4 +103,6 @@ def main(cfg: Config) -> dict:
 
 
 if __name__ == "__main__":
-    run_cli(Config(), main, __doc__, sys.argv[1:])
+    hydra_main(
+        "make_demos", DemosScriptConfig, main, __doc__, str(Path(__file__).parent / "configs")
+    )()

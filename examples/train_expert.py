@@ -3,27 +3,32 @@
 Usage::
 
     python examples/train_expert.py env=HalfCheetah-v5                 # 3M frames at most
-    python examples/train_expert.py env=Walker2d-v5 total_frames=1000000 seed=1
-    python examples/train_expert.py env=HalfCheetah-v5 resume=true     # continue out_dir's run
+    python examples/train_expert.py env=Walker2d-v5 collector.total_frames=1000000 seed=1
+    python examples/train_expert.py env=HalfCheetah-v5 run.resume=true # continue run.out_dir's run
+    python examples/train_expert.py env=Door-Panda-v0 eval.target_success=0.9375
     python examples/train_expert.py --help                             # every option
 
-Everything lands in ``<out_dir>`` (default ``experts/<env>``): ``checkpoint.pt``
+The configuration is ``examples/configs/train_expert.yaml`` (groups ``env``,
+``collector``, ``sac``, ``eval``, ``compute``, ``run``), checked against
+:class:`torchrl_lapal.trainers.configs.ExpertConfig`.
+
+Everything lands in ``<run.out_dir>`` (default ``experts/<env folder>``): ``checkpoint.pt``
 (networks, optimiser, frame count, RNG; written atomically at every evaluation),
 ``eval.csv`` and ``learning_curve.png`` (deterministic evaluations),
 ``best.pt``/``best.json`` (the best-evaluated policy, weights only, loadable with
 ``torchrl_lapal.data.load_policy``), and at the end ``expert.pt``/``expert.json``: the
-best policy re-evaluated over ``final_episodes`` deterministic episodes, with its
+best policy re-evaluated over ``eval.final_episodes`` deterministic episodes, with its
 env id and kwargs, training frames, wall time, seed, return mean/std and the
-command. With ``save_replay=true`` (default) the filled part of the replay buffer is
+command. With ``run.save_replay=true`` (default) the filled part of the replay buffer is
 written next to the checkpoint (``replay/``: one snapshot, then only the transitions
 written since each checkpoint; crash-safe), so a resumed run
 continues on the same data; without it a resumed run refills its buffer with
-``init_random_frames`` frames of the current policy before updating again (as
+``collector.init_random_frames`` frames of the current policy before updating again (as
 ``examples/lapal_sac.py`` does: both run :class:`~torchrl_lapal.trainers.OffPolicyLoop`).
 
 SAC follows the usual MuJoCo setup (SB3/CleanRL defaults): one env, one update per
 env frame, 256x256 networks, lr 3e-4, batch 256, 10k random frames, automatic
-entropy tuning from alpha 1, squared TD error for the critics (``loss_function=l2``;
+entropy tuning from alpha 1, squared TD error for the critics (``sac.loss_function=l2``;
 TorchRL's ``SACLoss`` defaults to ``smooth_l1``, which caps the critic's gradient for
 TD errors above 1, and MuJoCo returns make those common; the HalfCheetah expert was
 trained with ``smooth_l1``, before this option existed). The update is the compiled
@@ -32,12 +37,10 @@ trained with ``smooth_l1``, before this option existed). The update is the compi
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import shlex
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -64,58 +67,9 @@ from torchrl_lapal.trainers import (
     evaluate_episodes,
     make_collector,
 )
-from torchrl_lapal.utils import option, run_cli, set_matmul_precision
+from torchrl_lapal.trainers.configs import ExpertConfig, hydra_main, to_dict
+from torchrl_lapal.utils import set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
-
-
-@dataclass
-class Config:
-    env: str = option("HalfCheetah-v5", "gymnasium env id")
-    env_kwargs: str = option("{}", "JSON dict of gymnasium.make keyword arguments")
-    seed: int = option(0, "seed of torch and the envs")
-    device: str = option("cpu", "torch device of networks, replay storage and sampling")
-    threads: int = option(2, "torch CPU threads")
-    matmul_precision: str = option(
-        "ieee",
-        "float32 matmul precision: ieee (full float32), bf16 (CPU oneDNN bf16 products with "
-        "float32 accumulation, AVX512-BF16/AMX CPUs) or tf32 (CUDA)",
-    )
-    total_frames: int = option(3_000_000, "env frames (the issue's cap per expert)")
-    target_return: float | None = option(
-        None,
-        "stop early once an evaluation's mean return reaches this, confirmed over "
-        "final_episodes episodes",
-    )
-    target_success: float | None = option(
-        None,
-        "with a success test (Door): stop early once an evaluation's success rate reaches "
-        "this (and target_return, if set), confirmed over final_episodes episodes",
-    )
-    num_envs: int = option(1, "envs stepped together")
-    frames_per_batch: int = option(1000, "frames per collector batch")
-    utd: float = option(1.0, "SAC updates per env frame")
-    init_random_frames: int = option(10_000, "uniform random actions before the policy acts")
-    batch_size: int = option(256, "SAC batch size")
-    buffer_size: int = option(1_000_000, "replay capacity")
-    gamma: float = option(0.99, "discount")
-    tau: float = option(0.005, "target soft-update rate")
-    lr: float = option(3e-4, "actor, critic and alpha learning rate")
-    alpha_init: float = option(1.0, "initial entropy coefficient (tuned automatically)")
-    loss_function: str = option(
-        "l2", "critic loss: l2 (SB3/CleanRL's squared TD error) or smooth_l1 (TorchRL's default)"
-    )
-    cells: tuple[int, ...] = option((256, 256), "actor and critic hidden sizes")
-    compile: str = option("auto", "compile the SAC step: auto, true or false")
-    eval_every_frames: int = option(20_000, "env frames between evaluations")
-    eval_episodes: int = option(5, "deterministic episodes per evaluation")
-    final_episodes: int = option(16, "deterministic episodes of the final evaluation")
-    max_episode_steps: int = option(1000, "evaluation episode cap")
-    out_dir: str | None = option(None, "output folder (default experts/<env>)")
-    resume: bool = option(False, "continue out_dir from its checkpoint.pt")
-    progress: bool = option(True, "progress bar")
-    save_replay: bool = option(
-        True, "write the replay buffer (<out_dir>/replay) with each checkpoint, for an exact resume"
-    )
 
 
 def success_note(stats) -> str:
@@ -125,41 +79,41 @@ def success_note(stats) -> str:
     return f", success {int(stats.successes.sum())}/{stats.successes.numel()}"
 
 
-def main(cfg: Config) -> dict:
+def main(cfg: ExpertConfig) -> dict:
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    set_matmul_precision(cfg.matmul_precision)
+    torch.set_num_threads(cfg.compute.threads)
+    set_matmul_precision(cfg.compute.matmul_precision)
+    env_name, sac, ev = cfg.env.name, cfg.sac, cfg.eval
     t_start = time.time()
-    out = Path(cfg.out_dir or Path("experts") / env_folder_name(cfg.env))
+    out = Path(cfg.run.out_dir or Path("experts") / env_folder_name(env_name))
     ckpt_path = out / "checkpoint.pt"
-    if cfg.resume and not ckpt_path.is_file():
-        raise FileNotFoundError(f"resume=true but there is no {ckpt_path} to resume from")
-    if not cfg.resume and ckpt_path.is_file():
-        raise FileExistsError(f"{ckpt_path} exists: pass resume=true or another out_dir")
-    ckpt = load_checkpoint(ckpt_path) if cfg.resume else None
+    if cfg.run.resume and not ckpt_path.is_file():
+        raise FileNotFoundError(f"run.resume=true but there is no {ckpt_path} to resume from")
+    if not cfg.run.resume and ckpt_path.is_file():
+        raise FileExistsError(f"{ckpt_path} exists: pass run.resume=true or another run.out_dir")
+    ckpt = load_checkpoint(ckpt_path) if cfg.run.resume else None
     out.mkdir(parents=True, exist_ok=True)
     frames = ckpt["frames"] if ckpt is not None else 0
     (out / ("config.json" if ckpt is None else f"config.resume-{frames}.json")).write_text(
-        json.dumps(dataclasses.asdict(cfg), indent=2)
+        json.dumps(to_dict(cfg), indent=2)
     )
-    env_kwargs = json.loads(cfg.env_kwargs)
+    env_kwargs = dict(cfg.env.kwargs)
     kw = {"device": cfg.device, "env_kwargs": env_kwargs}
-    env = make_base_env(cfg.env, num_envs=cfg.num_envs, seed=cfg.seed + frames, **kw)
-    eval_env = make_base_env(cfg.env, seed=cfg.seed + 10_000, **kw)
+    env = make_base_env(env_name, num_envs=cfg.collector.num_envs, seed=cfg.seed + frames, **kw)
+    eval_env = make_base_env(env_name, seed=cfg.seed + 10_000, **kw)
     obs_dim = env.observation_spec["observation"].shape[-1]
     spec = eval_env.action_spec
-    actor = make_sac_actor(obs_dim, spec, num_cells=cfg.cells).to(cfg.device)
-    critic = make_sac_critic(obs_dim, spec.shape[-1], num_cells=cfg.cells).to(cfg.device)
+    actor = make_sac_actor(obs_dim, spec, num_cells=tuple(sac.cells)).to(cfg.device)
+    critic = make_sac_critic(obs_dim, spec.shape[-1], num_cells=tuple(sac.cells)).to(cfg.device)
     loss = FastSACLoss(
         actor,
         critic,
-        alpha_init=cfg.alpha_init,
+        alpha_init=sac.alpha_init,
         action_spec=spec,
-        loss_function=cfg.loss_function,
+        loss_function=sac.loss_function,
     )
-    loss.make_value_estimator(gamma=cfg.gamma)
-    flags = {"auto": "auto", "true": True, "false": False}
-    sac_step = SACUpdater(loss, lr=cfg.lr, tau=cfg.tau, compile=flags[str(cfg.compile).lower()])
+    loss.make_value_estimator(gamma=sac.gamma)
+    sac_step = SACUpdater(loss, lr=sac.lr, tau=sac.tau, compile=cfg.compute.compile_flag)
     # Raw returns: there are no expert/random references to normalise with here.
     curve = EvalCurve(out / "eval.csv", expert_return=None, random_return=None)
     best, wall_before = -float("inf"), 0.0
@@ -178,38 +132,38 @@ def main(cfg: Config) -> dict:
                 == json.loads((out / "best.json").read_text())["frames"]
             ):
                 best = min(best, final_meta["return_mean"])
-        print(f"[{cfg.env}] resumed at {frames} env frames, best return {best:.1f}")
+        print(f"[{env_name}] resumed at {frames} env frames, best return {best:.1f}")
     replay = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(cfg.buffer_size, device=cfg.device), batch_size=cfg.batch_size
+        storage=LazyTensorStorage(sac.buffer_size, device=cfg.device), batch_size=sac.batch_size
     )
-    step = ImitationStep(sac_step, UniformStorageSampler(replay, cfg.batch_size).sample)
-    restored = restore_replay(replay, out / "replay", frames, cfg.env) if ckpt is not None else 0
+    step = ImitationStep(sac_step, UniformStorageSampler(replay, sac.batch_size).sample)
+    restored = restore_replay(replay, out / "replay", frames, env_name) if ckpt is not None else 0
     collector = make_collector(
         env,
         actor,
         frames=frames,
-        total_frames=cfg.total_frames,
-        frames_per_batch=cfg.frames_per_batch,
-        init_random_frames=cfg.init_random_frames,
+        total_frames=cfg.collector.total_frames,
+        frames_per_batch=cfg.collector.frames_per_batch,
+        init_random_frames=cfg.collector.init_random_frames,
         resumed=ckpt is not None,
         device=cfg.device,
     )
     updates_at_start = sac_step.num_updates
-    success_fn = make_success_fn(cfg.env)
+    success_fn = make_success_fn(env_name)
     eval_kw = {
-        "num_episodes": cfg.eval_episodes,
-        "max_steps": cfg.max_episode_steps,
+        "num_episodes": ev.episodes,
+        "max_steps": cfg.env.max_episode_steps,
         "success_fn": success_fn,
     }
-    if cfg.target_success is not None and success_fn is None:
-        raise ValueError(f"target_success is set but {cfg.env} has no success test")
+    if ev.target_success is not None and success_fn is None:
+        raise ValueError(f"eval.target_success is set but {env_name} has no success test")
 
     def target_met(stats) -> bool:
         """Whether an evaluation reaches every target that is set (none set: never)."""
-        if cfg.target_return is None and cfg.target_success is None:
+        if ev.target_return is None and ev.target_success is None:
             return False
-        return (cfg.target_return is None or stats.mean >= cfg.target_return) and (
-            cfg.target_success is None or stats.success_rate >= cfg.target_success
+        return (ev.target_return is None or stats.mean >= ev.target_return) and (
+            ev.target_success is None or stats.success_rate >= ev.target_success
         )
 
     def on_evaluate(loop: OffPolicyLoop) -> bool:
@@ -218,33 +172,37 @@ def main(cfg: Config) -> dict:
         stats = evaluate_episodes(eval_env, actor, **eval_kw)
         mean, std, success = stats.mean, stats.std, stats.success_rate
         curve.add(loop.frames, mean, std, success_rate=success)
-        score, score_std, episodes = mean, std, cfg.eval_episodes
+        score, score_std, episodes = mean, std, ev.episodes
         if target_met(stats):
             # A few episodes can reach the target by luck: confirm over final_episodes.
             confirm = evaluate_episodes(
-                eval_env, actor, **{**eval_kw, "num_episodes": cfg.final_episodes}
+                eval_env, actor, **{**eval_kw, "num_episodes": ev.final_episodes}
             )
-            score, score_std, episodes = confirm.mean, confirm.std, cfg.final_episodes
+            score, score_std, episodes = confirm.mean, confirm.std, ev.final_episodes
             print(
-                f"[{cfg.env}] {loop.frames} frames: target check over {episodes} episodes: "
+                f"[{env_name}] {loop.frames} frames: target check over {episodes} episodes: "
                 f"{score:.1f} ± {score_std:.1f}{success_note(confirm)}",
                 flush=True,
             )
             stats = confirm
-        met = episodes == cfg.final_episodes and target_met(stats)
+        met = episodes == ev.final_episodes and target_met(stats)
         if score > best or met:  # the policy that met the targets is the one kept
             best = max(best, score)
-            meta = {"env": cfg.env, "env_kwargs": env_kwargs, "frames": loop.frames}
+            meta = {"env": env_name, "env_kwargs": env_kwargs, "frames": loop.frames}
             meta["return_mean"], meta["return_std"] = score, score_std
             meta["episodes"] = episodes
             meta["success_rate"] = stats.success_rate
             save_policy(
-                actor, out / "best", observation_dim=obs_dim, num_cells=cfg.cells, metadata=meta
+                actor,
+                out / "best",
+                observation_dim=obs_dim,
+                num_cells=tuple(sac.cells),
+                metadata=meta,
             )
         loop.bar.set_postfix(ret=f"{mean:.0f}", best=f"{best:.0f}")
         ups = (sac_step.num_updates - updates_at_start) / max(time.time() - loop.started_at, 1e-9)
         print(
-            f"[{cfg.env}] {loop.frames} frames: return {mean:.1f} ± {std:.1f} (best {best:.1f})"
+            f"[{env_name}] {loop.frames} frames: return {mean:.1f} ± {std:.1f} (best {best:.1f})"
             f"{success_note(stats)}, "
             f"alpha {float(loop.losses['alpha']) if loop.losses is not None else float('nan'):.3f}, "
             f"{ups:.0f} updates/s in this session",
@@ -261,10 +219,10 @@ def main(cfg: Config) -> dict:
                 "wall_s": wall_before + time.time() - t_start,
             },
         )
-        if cfg.save_replay:
+        if cfg.run.save_replay:
             save_replay_buffer(replay, out / "replay", frames=loop.frames)
         plot_learning_curve(
-            out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {cfg.env}"
+            out / "eval.csv", out / "learning_curve.png", title=f"SAC expert, {env_name}"
         )
         return met
 
@@ -274,29 +232,28 @@ def main(cfg: Config) -> dict:
         step,
         on_evaluate,
         frames=frames,
-        total_frames=cfg.total_frames,
-        learning_starts=OffPolicyLoop.learning_starts_after(
-            frames,
-            resumed=ckpt is not None,
-            restored_rows=restored,
-            init_random_frames=cfg.init_random_frames,
-        ),
-        utd=cfg.utd,
-        eval_every_frames=cfg.eval_every_frames,
-        progress=cfg.progress,
-        desc=cfg.env,
+        total_frames=cfg.collector.total_frames,
+        init_random_frames=cfg.collector.init_random_frames,
+        resumed=ckpt is not None,
+        restored_rows=restored,
+        utd=sac.utd,
+        eval_every_frames=ev.every_frames,
+        progress=cfg.run.progress,
+        desc=env_name,
     ).run()
     frames, reached = loop.frames, loop.stopped_early
 
     # ---- final: the best policy over final_episodes deterministic episodes -------------------
     if not (out / "best.pt").is_file():
-        raise RuntimeError("no evaluation ran: raise total_frames above eval_every_frames")
+        raise RuntimeError(
+            "no evaluation ran: raise collector.total_frames above eval.every_frames"
+        )
     policy = load_policy(out / "best").to(cfg.device)
-    final = evaluate_episodes(eval_env, policy, **{**eval_kw, "num_episodes": cfg.final_episodes})
+    final = evaluate_episodes(eval_env, policy, **{**eval_kw, "num_episodes": ev.final_episodes})
     mean, std = final.mean, final.std
     best_meta = json.loads((out / "best.json").read_text())
     metadata = {
-        "env": cfg.env,
+        "env": env_name,
         "env_kwargs": env_kwargs,
         "training_frames": frames,
         "best_policy_at_frames": best_meta["frames"],
@@ -305,19 +262,25 @@ def main(cfg: Config) -> dict:
         "return_mean": mean,
         "return_std": std,
         "success_rate": final.success_rate,
-        "episodes": cfg.final_episodes,
+        "episodes": ev.final_episodes,
         "deterministic": True,
         "stopped_at_target": reached,
         "command": "python examples/train_expert.py " + " ".join(map(shlex.quote, sys.argv[1:])),
         "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}, "
-        f"{cfg.matmul_precision} matmuls",
+        f"{cfg.compute.matmul_precision} matmuls",
     }
     save_policy(
-        policy, out / "expert", observation_dim=obs_dim, num_cells=cfg.cells, metadata=metadata
+        policy,
+        out / "expert",
+        observation_dim=obs_dim,
+        num_cells=tuple(sac.cells),
+        metadata=metadata,
     )
     print(json.dumps(metadata, indent=2))
     return metadata
 
 
 if __name__ == "__main__":
-    run_cli(Config(), main, __doc__, sys.argv[1:])
+    hydra_main(
+        "train_expert", ExpertConfig, main, __doc__, str(Path(__file__).parent / "configs")
+    )()

@@ -7,6 +7,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+import torch
+from test_examples import TINY, _run
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -31,3 +35,277 @@ def test_door_experts_report(tmp_path):
     assert table[3] == "| Door-Panda-v0 (JOINT_POSITION) | 60000 | 160.0 | 160.0 | 0.40 |"
     assert len((out / "results.csv").read_text().splitlines()) == 7
     assert (out / "curves.png").stat().st_size > 5000
+
+
+def _benchmark(script: str, *args) -> subprocess.CompletedProcess:
+    """Runs ``benchmarks/<script>`` with ``args`` and checks that it succeeded."""
+    cmd = [sys.executable, str(ROOT / "benchmarks" / script), *map(str, args)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
+def test_throughput_benchmark_writes_its_tables(tmp_path):
+    """``benchmarks/throughput.py --quick``: every section runs and writes its CSV and table."""
+    _benchmark(
+        "throughput.py", "--quick", "--no-compile", "--envs", "HalfCheetah-v5", "--out", tmp_path
+    )
+    import csv
+
+    updates = list(csv.DictReader((tmp_path / "updates.csv").open()))
+    names = {r["config"] for r in updates}
+    assert {"torchrl_sac", "fast_sac", "lapal", "gail", "lapal_eager"} <= names
+    if torch.ops.mkldnn._is_mkldnn_bf16_supported():  # timed again with bf16 products
+        assert {"fast_sac@bf16", "lapal@bf16", "gail@bf16"} <= names
+        assert {r["matmul_precision"] for r in updates} == {"ieee", "bf16"}
+    assert all(float(r["updates_per_s_median"]) > 0 for r in updates)
+    loop = list(csv.DictReader((tmp_path / "loop.csv").open()))
+    assert {"torchrl_sac", "lapal", "gail"} <= {r["config"] for r in loop}
+    assert all(float(r["env_frames_per_s"]) > 0 for r in loop)
+    collection = list(csv.DictReader((tmp_path / "collection.csv").open()))
+    assert len(collection) == 6 and all(float(r["env_frames_per_s"]) > 0 for r in collection)
+    assert any(r["method"].startswith("make_base_env") for r in collection)
+    table = (tmp_path / "table.md").read_text()
+    assert "updates/s" in table and "HalfCheetah-v5" in table
+
+
+def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
+    """``benchmarks/imitation.py run`` (tidy CSVs, resumable) then ``report`` (figure, table)."""
+    script = str(ROOT / "benchmarks" / "imitation.py")
+    tiny = [
+        t
+        for t in TINY
+        if not t.startswith(("env=", "collector.total_frames=", "eval.every_frames="))
+    ]
+    run = [sys.executable, script, "run", "--env", "ArmReach-4", "--seeds", "0", "--frames", "512"]
+    run += ["--algos", "lapal", "gail", "sac_env_reward"]  # and an oracle reference
+    run += ["--eval-every", "256", "--threads", "1", "--out", str(tmp_path), *tiny]
+    proc = subprocess.run(run, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    import csv
+
+    results = list(csv.DictReader((tmp_path / "results.csv").open()))
+    assert sorted(r["algo"] for r in results) == ["gail", "lapal", "sac_env_reward"]
+    oracle = json.loads(
+        (tmp_path / "runs" / "ArmReach-4__sac_env_reward__0" / "summary.json").read_text()
+    )
+    assert oracle["algo"] == "sac_env_reward"  # lapal_sac.py's own label agrees
+    curves = list(csv.DictReader((tmp_path / "curves.csv").open()))
+    assert {"env", "algo", "seed", "env_frames", "normalized_return"} <= set(curves[0])
+    import shutil
+
+    # a run folder named otherwise keeps the algo its summary.json gives
+    shutil.copytree(tmp_path / "runs" / "ArmReach-4__gail__0", tmp_path / "runs" / "my_copy")
+    again = subprocess.run(run, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert again.returncode == 0 and "started" not in again.stdout  # finished runs are skipped
+    copied = [r for r in csv.DictReader((tmp_path / "results.csv").open()) if r["run"] == "my_copy"]
+    assert [r["algo"] for r in copied] == ["gail"]
+    report = [sys.executable, script, "report", "--out", str(tmp_path), "--budgets", "256", "512"]
+    proc = subprocess.run(report, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    table = (tmp_path / "table.md").read_text()
+    assert "| lapal |" in table and "| gail |" in table and "(n=1)" in table
+    assert "| sac_env_reward |" in table and "largest drop below the running best" in table
+    assert (tmp_path / "curves.png").stat().st_size > 1000
+
+
+def test_tidy_results_count_a_resumed_runs_whole_wall_time(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import write_tidy
+
+    for name, extra in (("E__lapal__0", {"total_wall_s": 900.0}), ("E__gail__0", {})):
+        run = tmp_path / "runs" / name
+        run.mkdir(parents=True)
+        summary = {"env": "E", "algo": "x", "seed": 0, "wall_s": 100.0, **extra}
+        (run / "summary.json").write_text(json.dumps(summary))
+        (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n")
+    results, curves = write_tidy(tmp_path)
+    walls = {r["run"]: r["wall_s"] for r in results}
+    assert walls == {"E__lapal__0": 900.0, "E__gail__0": 100.0}  # older summaries: wall_s
+    assert sorted(c["algo"] for c in curves) == ["gail", "lapal"]
+
+
+def test_largest_drop_measures_falls_below_the_running_best():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import largest_drop
+
+    def curve(algo, seed, values):
+        return [
+            {"algo": algo, "seed": seed, "env_frames": str(f), "normalized_return": str(v)}
+            for f, v in zip((0, 100, 200, 300), values, strict=True)
+        ]
+
+    curves = curve("lapal", "0", [0.9, 0.2, 0.5, 0.6])  # frame 0 is not a best to fall from
+    curves += curve("lapal", "1", [0.0, 0.5, 0.1, 0.7])  # falls 0.4 below 0.5
+    curves += curve("gail", "0", [0.0, 0.6, 0.3, 0.2])  # falls 0.4 by 300, 0.3 by 200
+    drops = largest_drop(curves, 300)
+    assert drops["lapal"] == pytest.approx([0.0, 0.4])
+    assert drops["gail"] == pytest.approx([0.4])
+    assert largest_drop(curves, 200)["gail"] == pytest.approx([0.3])
+    assert largest_drop(curves, 400) == {}  # no curve reaches 400 frames
+    sparse = [
+        {"algo": "gail", "seed": "1", "env_frames": str(f), "normalized_return": "0.5"}
+        for f in (0, 500)
+    ]
+    assert largest_drop(sparse, 400) == {}  # nothing evaluated in (0, 400]: not "monotonic"
+
+
+def test_at_budget_takes_each_seeds_last_evaluation_up_to_the_budget():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import at_budget
+
+    curves = [
+        {"algo": algo, "seed": seed, "env_frames": str(f), "normalized_return": str(v)}
+        for algo, seed, points in (
+            ("lapal", "0", ((0, 0.0), (150, 0.4), (300, 0.8))),
+            ("lapal", "1", ((300, 0.6), (0, 0.1), (100, 0.3))),  # rows out of order
+            ("gail", "0", ((0, 0.0), (100, 0.2))),  # stops before 300 frames
+        )
+        for f, v in points
+    ]
+    assert at_budget(curves, 300) == {"lapal": pytest.approx([0.8, 0.6])}
+    # 200 frames: the last evaluation at or before it, for the seeds that got past it
+    assert at_budget(curves, 200) == {"lapal": pytest.approx([0.4, 0.3])}
+    assert at_budget(curves, 100) == {"lapal": pytest.approx([0.0, 0.3]), "gail": [0.2]}
+
+
+def test_report_figure_ends_the_n_seed_curve_where_a_seed_stops(tmp_path):
+    """The curve labelled n=2 covers only frames both seeds reached; the rest is drawn apart."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import plot, seed_segments
+
+    by_frames = {0: [0.0, 0.1], 100: [0.5, 0.7], 200: [0.9], 300: [1.1]}
+    assert seed_segments(by_frames) == (2, [0, 100], [200, 300])
+    assert seed_segments({0: [0.0], 100: [0.2]}) == (1, [0, 100], [])
+    # a seed missing an early evaluation: the full segment still runs to the last full one
+    assert seed_segments({0: [0.0], 100: [0.4, 0.5], 200: [0.6]}) == (2, [0, 100], [200])
+    curves = [
+        {"algo": "lapal", "env_frames": str(f), "normalized_return": str(v)}
+        for f, vs in by_frames.items()
+        for v in vs
+    ]
+    plot(tmp_path / "curves.png", curves, ["Walker2d-v5"], ["lapal", "gail"])  # gail: no rows
+    assert (tmp_path / "curves.png").stat().st_size > 0
+
+
+def test_regimes_report_tabulates_return_by_wall_clock(tmp_path):
+    """``benchmarks/regimes.py report``: per regime, the last evaluation done by each minute mark."""
+    for regime, norms in (("8envs_utd0.125", [0.1, 0.3, 0.5]), ("1env_utd1", [0.1, 0.4, 0.2])):
+        run = tmp_path / "runs" / f"HalfCheetah-v5__lapal__{regime}"
+        run.mkdir(parents=True)
+        summary = {"algo": "lapal", "env": "HalfCheetah-v5", "seed": 0, "env_frames": 3000}
+        summary |= {"sac_updates": 100, "total_wall_s": 1500.0, "normalized_return": norms[-1]}
+        (run / "summary.json").write_text(json.dumps(summary))
+        rows = [
+            "env_frames,return_mean,return_std,normalized_return,expert_return,random_return,wall_s"
+        ]
+        for i, (n, wall) in enumerate(zip(norms, (10.0, 350.0, 1500.0))):
+            rows.append(f"{1000 * i},0,0,{n},1,0,{wall}")
+        (run / "eval.csv").write_text("\n".join(rows) + "\n")
+    script = str(ROOT / "benchmarks" / "regimes.py")
+    proc = subprocess.run(
+        [sys.executable, script, "report", "--out", str(tmp_path)], capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    table = (tmp_path / "table.md").read_text()
+    # Evaluations at 10 s, 350 s and 1500 s: by minute 5 only the first is done, by minutes
+    # 10-20 the second; the third (25 min) is the final one.
+    assert "| `8envs_utd0.125` | 3,000 | 100 | 2 | 0.100 | 0.300 | 0.300 | 0.300 | 0.500" in table
+    assert "| `1env_utd1` | 3,000 | 100 | 2 | 0.100 | 0.400 | 0.400 | 0.400 | 0.200" in table
+    assert (tmp_path / "curves.png").stat().st_size > 1000
+
+
+def test_diagnose_measures_what_the_decoder_and_discriminator_read():
+    """Latent-blind networks: noise on the latent moves neither the action nor the logit."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from diagnose import diagnose
+
+    from torchrl_lapal.modules import ActionCVAE, Discriminator
+
+    torch.manual_seed(0)
+    obs, act = torch.randn(512, 5), torch.rand(512, 3) * 2 - 1
+    cvae, disc = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,)), Discriminator(5, 2)
+    seeing = diagnose(cvae, disc, obs, act, noise=(0.5,))
+    # a noise level's numbers do not depend on which other levels are measured
+    both = diagnose(cvae, disc, obs, act, noise=(0.1, 0.5))
+    assert both["action_mse_latent_noise_0.5"] == seeing["action_mse_latent_noise_0.5"]
+    assert both["action_mse_latent_noise_0.1"] < seeing["action_mse_latent_noise_0.5"]
+    with torch.no_grad():  # zero the weights that read the latent (the last inputs)
+        cvae.decoder[0].weight[:, 5:] = 0
+        disc.net[0].weight[:, 5:] = 0
+    blind = diagnose(cvae, disc, obs, act, noise=(0.5,))
+    assert blind["action_mse_latent_noise_0.5"] == pytest.approx(blind["reconstruction_mse"])
+    assert blind["action_mse_uniform_latent"] == pytest.approx(blind["reconstruction_mse"])
+    assert blind["logit_uniform_latent"] == pytest.approx(blind["logit_expert"])
+    assert blind["logit_other_states_latent"] == pytest.approx(blind["logit_expert"])
+    # the untouched networks do read the latent
+    assert seeing["action_mse_uniform_latent"] != pytest.approx(seeing["reconstruction_mse"])
+    assert seeing["logit_uniform_latent"] != pytest.approx(seeing["logit_expert"])
+    assert seeing["logit_other_states_latent"] != pytest.approx(seeing["logit_expert"])
+    assert seeing["action_mse_latent_noise_0.5"] > seeing["reconstruction_mse"]
+    assert seeing["pairs"] == 512 and seeing["posterior_std_median"] > 0
+
+
+DIAGNOSE = [sys.executable, str(ROOT / "benchmarks" / "diagnose.py")]
+
+
+def test_diagnose_reads_a_run_folder(tmp_path):
+    assert _run(tmp_path, "algo=lapal").returncode == 0
+    out = tmp_path / "diag.md"
+    proc = subprocess.run(
+        [*DIAGNOSE, str(tmp_path / "run"), "--noise", "0.1", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert proc.returncode == 0, proc.stderr
+    table = out.read_text()
+    assert "| action MSE, latent noise std 0.1 |" in table and "| run |" in table
+    metrics = json.loads(out.with_suffix(".json").read_text())["run"]["metrics"]
+    assert (
+        metrics["pairs"] > 0
+        and 0 < metrics["reconstruction_mse"] < metrics["action_mse_uniform_latent"]
+    )
+    missing = subprocess.run(
+        [*DIAGNOSE, str(tmp_path)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert missing.returncode != 0 and "config.json not found" in missing.stderr
+
+
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [
+        ({"algo": "gail"}, "not a LAPAL run"),
+        ({"algo": "lapal", "mode": "task_aware"}, "only task-agnostic runs"),
+        ({"algo": "lapal", "mode": "task_agnostic", "env_reward": True}, "never trained"),
+    ],
+)
+def test_diagnose_rejects_runs_it_cannot_read(tmp_path, config, message):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from diagnose import load_run
+
+    from torchrl_lapal.data import save_checkpoint
+
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    save_checkpoint(tmp_path / "checkpoint.pt", {"cvae": {}, "frames": 0})
+    with pytest.raises(ValueError, match=message):
+        load_run(tmp_path)
+
+
+@pytest.mark.slow
+def test_step_ablation_writes_its_table(tmp_path):
+    """``benchmarks/step_ablation.py``: the undone variants build, compile and are timed."""
+    _benchmark(
+        "step_ablation.py",
+        *("--envs", "HalfCheetah-v5", "--variants", "current", "all_undone"),
+        *("--repeats", 2, "--updates", 3, "--stored", 2048, "--out", tmp_path),
+    )
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "ablation.csv").open()))
+    assert [r["variant"] for r in rows] == ["current", "all_undone"]
+    assert all(float(r["updates_per_s_median"]) > 0 for r in rows)
+    assert "`all_undone`" in (tmp_path / "ablation.md").read_text()

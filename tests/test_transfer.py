@@ -117,34 +117,34 @@ def _run(*args, timeout=300):
 def test_transfer_script_end_to_end(tmp_path):
     tiny = [
         "env=ArmReach-3",
-        "num_demos=8",
-        "total_frames=256",
-        "frames_per_batch=64",
-        "num_envs=4",
-        "init_random_frames=128",
-        "utd=0.25",
-        "cvae_iterations=50",
-        "eval_every_frames=256",
-        "eval_episodes=4",
-        "batch_size=32",
-        "actor_cells=16,16",
-        "critic_cells=16,16",
-        "progress=false",
-        "compile=false",
-        "logger=none",
-        f"run_dir={tmp_path}",
+        "demos.num=8",
+        "collector.total_frames=256",
+        "collector.frames_per_batch=64",
+        "collector.num_envs=4",
+        "collector.init_random_frames=128",
+        "sac.utd=0.25",
+        "cvae.iterations=50",
+        "eval.every_frames=256",
+        "eval.episodes=4",
+        "sac.batch_size=32",
+        "sac.actor_cells=[16,16]",
+        "sac.critic_cells=[16,16]",
+        "run.progress=false",
+        "compute.compile=false",
+        "logger.backend=none",
+        f"run.dir={tmp_path}",
     ]
-    proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "exp_name=src")
+    proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "run.name=src")
     assert proc.returncode == 0, proc.stderr[-3000:]
     proc = _run(
         str(ROOT / "examples" / "transfer.py"),
         f"source_run={tmp_path / 'src'}",
-        "target_env=ArmReach-3",
-        "target_env_kwargs=" + json.dumps(TARGET),
-        f"target_demos={tmp_path / 'target_demos'}",
+        "env=ArmReach-3",
+        *(f"+env.kwargs.{k}={json.dumps(v).replace(' ', '')}" for k, v in TARGET.items()),
+        f"demos_path={tmp_path / 'target_demos'}",
         "num_demos=8",
         "episodes=4",
-        "max_episode_steps=50",
+        "env.max_episode_steps=50",
         "progress=false",
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -156,7 +156,7 @@ def test_transfer_script_end_to_end(tmp_path):
         assert (out / name).is_file(), name
     assert (tmp_path / "target_demos" / "demonstrations.json").is_file()
 
-    proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "algo=gail", "exp_name=gail")
+    proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "algo=gail", "run.name=gail")
     assert proc.returncode == 0, proc.stderr[-3000:]
     proc = _run(str(ROOT / "examples" / "transfer.py"), f"source_run={tmp_path / 'gail'}")
     assert proc.returncode != 0 and "GAIL runs have no latent space" in proc.stderr

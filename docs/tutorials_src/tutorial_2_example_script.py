@@ -43,7 +43,9 @@ print(
     "\n".join(
         line
         for line in help_text.splitlines()
-        if line.strip().startswith(("algo=", "mode=", "env=", "total_frames=", "logger="))
+        if line.strip().startswith(
+            ("algo=", "mode=", "env=", "collector.total_frames=", "logger.backend=")
+        )
     )
 )
 
@@ -55,19 +57,19 @@ print(
 
 TINY = [
     "env=ArmReach-6",
-    "num_demos=32",
-    "total_frames=3000",
-    "init_random_frames=1000",
-    "cvae_iterations=800",
-    "eval_every_frames=1000",
-    "eval_episodes=16",
-    "actor_cells=64,64",
-    "critic_cells=64,64",
-    "compile=false",
-    "progress=false",
+    "demos.num=32",
+    "collector.total_frames=3000",
+    "collector.init_random_frames=1000",
+    "cvae.iterations=800",
+    "eval.every_frames=1000",
+    "eval.episodes=16",
+    "sac.actor_cells=[64,64]",
+    "sac.critic_cells=[64,64]",
+    "compute.compile=false",
+    "run.progress=false",
 ]
 runs = Path(tempfile.mkdtemp())
-proc = lapal_sac(*TINY, f"run_dir={runs}", "exp_name=lapal")
+proc = lapal_sac(*TINY, f"run.dir={runs}", "run.name=lapal")
 print(proc.stdout[-1200:])
 
 # %%
@@ -111,11 +113,11 @@ ax.axis("off")
 
 proc = lapal_sac(
     *TINY,
-    "total_frames=1500",
-    f"run_dir={runs}",
-    "exp_name=wandb",
-    "logger=wandb",
-    "wandb_mode=offline",
+    "collector.total_frames=1500",
+    f"run.dir={runs}",
+    "run.name=wandb",
+    "logger.backend=wandb",
+    "logger.wandb_mode=offline",
 )
 print(sorted(p.name for p in (runs / "wandb" / "wandb").glob("offline-run-*")))
 
@@ -126,7 +128,7 @@ print(sorted(p.name for p in (runs / "wandb" / "wandb").glob("offline-run-*")))
 # discriminator act on the 6 joint velocities directly. ``mode=task_aware`` would
 # train the encoder and decoder during imitation (see the concepts page).
 
-lapal_sac(*TINY, f"run_dir={runs}", "exp_name=gail", "algo=gail")
+lapal_sac(*TINY, f"run.dir={runs}", "run.name=gail", "algo=gail")
 
 from torchrl_lapal.viz import read_eval_csv
 

@@ -7,6 +7,7 @@ from torchrl_lapal.data.demonstrations import (
     collect_demonstrations,
     episode_returns,
     load_demonstrations,
+    load_or_collect_demonstrations,
     save_demonstrations,
 )
 from torchrl_lapal.data.memmap import UnsafeFolderError, load_tensor_folder
@@ -24,6 +25,7 @@ __all__ = [
     "load_checkpoint",
     "load_cvae",
     "load_demonstrations",
+    "load_or_collect_demonstrations",
     "load_policy",
     "load_replay_buffer",
     "load_tensor_folder",

@@ -19,6 +19,7 @@ __all__ = [
     "DemonstrationError",
     "collect_demonstrations",
     "load_demonstrations",
+    "load_or_collect_demonstrations",
     "save_demonstrations",
 ]
 
@@ -199,6 +200,32 @@ def load_demonstrations(
         if want is not None and got != want:
             raise DemonstrationError(f"{path}: '{name}' has dimension {got}, expected {want}")
     return demos.to_tensordict()
+
+
+def load_or_collect_demonstrations(
+    path: str | Path,
+    env: EnvBase,
+    policy: Callable,
+    num_episodes: int,
+    *,
+    max_steps: int,
+    metadata: dict | None = None,
+) -> tuple[TensorDict, bool]:
+    """The demonstrations of folder ``path``, collected and written there first if absent.
+
+    A folder that exists is loaded and validated (:func:`load_demonstrations`) against
+    ``env``'s action width; otherwise ``num_episodes`` episodes of ``policy`` in ``env``
+    are collected (:func:`collect_demonstrations`) and saved with ``metadata`` plus their
+    mean return. Returns the demonstrations and whether they were loaded.
+    """
+    path = Path(path)
+    action_dim = env.action_spec.shape[-1]
+    if (path / _METADATA).is_file():
+        return load_demonstrations(path, action_dim=action_dim), True
+    demos = collect_demonstrations(env, policy, num_episodes, max_steps=max_steps)
+    meta = {**(metadata or {}), "mean_return": float(episode_returns(demos).mean())}
+    save_demonstrations(demos, path, metadata=meta)
+    return demos, False
 
 
 def _digest(tensor: torch.Tensor) -> str:

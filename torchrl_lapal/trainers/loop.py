@@ -69,9 +69,11 @@ class OffPolicyLoop:
     Keyword Args:
         frames: env frames already collected (a resumed run's count).
         total_frames: the frame budget.
-        learning_starts: no update before this many frames: a fresh run's random
-            frames, or a resumed run's refill when its replay buffer was not restored
-            (:meth:`learning_starts_after`).
+        learning_starts: no update before this many frames. By default
+            :meth:`learning_starts_after` decides from ``init_random_frames``, ``resumed``
+            and ``restored_rows``: a fresh run waits for its random frames, a resumed run
+            whose replay buffer was restored updates at once, one with an empty buffer
+            refills ``init_random_frames`` frames first.
         utd: updates per collected frame.
         eval_every_frames: frames between evaluations (one also runs at the budget).
         max_wall_s, run_seconds: stop (after an evaluation) once ``run_seconds()``
@@ -88,7 +90,10 @@ class OffPolicyLoop:
         *,
         frames: int,
         total_frames: int,
-        learning_starts: int,
+        learning_starts: int | None = None,
+        init_random_frames: int = 0,
+        resumed: bool = False,
+        restored_rows: int = 0,
         utd: float,
         eval_every_frames: int,
         max_wall_s: float | None = None,
@@ -106,6 +111,13 @@ class OffPolicyLoop:
         self.on_evaluate = on_evaluate
         self.frames = frames
         self.total_frames = total_frames
+        if learning_starts is None:
+            learning_starts = self.learning_starts_after(
+                frames,
+                resumed=resumed,
+                restored_rows=restored_rows,
+                init_random_frames=init_random_frames,
+            )
         self.learning_starts = learning_starts
         self.utd = utd
         self.eval_every_frames = eval_every_frames

@@ -1,0 +1,78 @@
+# LAPAL (or GAIL) with SAC: examples/lapal_sac.py
+# Values and types come from torchrl_lapal.trainers.configs.LapalSACConfig (the schema, with
+# each option's help: --help); this file sets the same values, grouped, for reading and
+# editing. Override on the command line: group.key=value; presets: env=<file of env/>.
+defaults:
+  - lapal_sac_schema
+  - env: ArmReach
+  - override hydra/help: lapal_sac
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
+  - _self_
+
+algo: lapal
+mode: task_agnostic
+seed: 0
+device: cpu
+demos:
+  num: 64
+  path: null
+  noise: 0.03
+collector:
+  total_frames: 30000
+  num_envs: 8
+  frames_per_batch: 64
+  init_random_frames: 2000
+  max_wall_s: null
+cvae:
+  latent_dim: 4
+  iterations: 4000
+  beta: 0.001
+  lr: 0.0003
+discriminator:
+  lr: 0.0003
+  every_frames: 4
+  reward_form: log_d
+  gradient_penalty: 0.0
+  spectral_norm: false
+sac:
+  loss: fast
+  lr: 0.0003
+  alpha_init: 0.05
+  gamma: 0.99
+  tau: 0.005
+  actor_cells: [256, 256, 256]
+  critic_cells: [256, 256]
+  batch_size: 256
+  buffer_size: 1000000
+  utd: 1.0
+  env_reward: false
+task_aware:
+  consistency_weight: 1.0
+  encoder_lr: null
+  decoder_lr: null
+eval:
+  every_frames: 5000
+  episodes: 32
+compute:
+  compile: auto
+  compile_mode: null
+  threads: 2
+  matmul_precision: ieee
+logger:
+  backend: csv
+  wandb_mode: offline
+run:
+  dir: runs
+  name: null
+  resume: false
+  save_replay: true
+  progress: true
+
+hydra:
+  run:
+    dir: .
+  sweep:
+    dir: ${run.dir}
+    subdir: .
+  output_subdir: null

@@ -1,0 +1,614 @@
+"""Typed, grouped configurations of the example scripts, for Hydra.
+
+Each script of ``examples/`` has one top-level dataclass here (:class:`LapalSACConfig`,
+:class:`ExpertConfig`, :class:`DemosScriptConfig`, :class:`TransferConfig`) made of
+groups (``env``, ``collector``, ``cvae``, ``discriminator``, ``sac``, ``eval``,
+``compute``, ``logger``, ``run``), the way TorchRL's own
+``torchrl.trainers.algorithms.configs`` are dataclasses. Every field carries a one-line
+help text that ``--help`` prints, and ``__post_init__`` refuses values that cannot work
+(negative learning rates, zero batch sizes, unknown choices) with a message naming the
+option, before anything is built.
+
+The YAML files in ``examples/configs/`` hold the same values and the ``env`` presets;
+:func:`register_configs` puts the dataclass into Hydra's ``ConfigStore`` as the schema
+the YAML is checked against (unknown keys and wrong types are Hydra errors).
+The dataclasses work without Hydra: ``main(LapalSACConfig(seed=1))`` runs a script's
+job from Python.
+
+Examples:
+    >>> cfg = LapalSACConfig(seed=3)
+    >>> cfg.collector.total_frames, cfg.cvae.latent_dim
+    (30000, 4)
+    >>> SACConfig(lr=-1.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: sac.lr must be > 0, got -1.0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = [
+    "FLAT_NAMES",
+    "CVAEConfig",
+    "CollectorConfig",
+    "ComputeConfig",
+    "DemosConfig",
+    "DemosScriptConfig",
+    "DiscriminatorConfig",
+    "EnvConfig",
+    "EvalConfig",
+    "ExpertCollectorConfig",
+    "ExpertConfig",
+    "ExpertEvalConfig",
+    "ExpertRunConfig",
+    "ExpertSACConfig",
+    "LapalSACConfig",
+    "LoggerConfig",
+    "RunConfig",
+    "SACConfig",
+    "TaskAwareConfig",
+    "TransferCVAEConfig",
+    "TransferConfig",
+    "config_help",
+    "flat_config",
+    "hydra_main",
+    "register_configs",
+    "to_dict",
+]
+
+
+def option(default: Any, help: str) -> Any:
+    """A dataclass field with a default (lists and dicts copied per instance) and its help."""
+    if isinstance(default, list | dict):
+        return field(default_factory=lambda: type(default)(default), metadata={"help": help})
+    return field(default=default, metadata={"help": help})
+
+
+def group(cls: type, help: str) -> Any:
+    """A nested group field (a dataclass of its own) with its help."""
+    return field(default_factory=cls, metadata={"help": help})
+
+
+class _Checks:
+    """``__post_init__`` helpers: each raises ``ValueError`` naming ``<group>.<key>``."""
+
+    _group = ""
+
+    def _name(self, key: str) -> str:
+        return f"{self._group}.{key}" if self._group else key
+
+    def positive(self, *keys: str, allow_none: bool = False) -> None:
+        for key in keys:
+            value = getattr(self, key)
+            if value is None and allow_none:
+                continue
+            if value is None or not value > 0:
+                raise ValueError(f"{self._name(key)} must be > 0, got {value!r}")
+
+    def non_negative(self, *keys: str) -> None:
+        for key in keys:
+            value = getattr(self, key)
+            if not value >= 0:
+                raise ValueError(f"{self._name(key)} must be >= 0, got {value!r}")
+
+    def choice(self, key: str, choices: tuple[str, ...]) -> None:
+        value = getattr(self, key)
+        if value not in choices:
+            raise ValueError(f"{self._name(key)} must be one of {choices}, got {value!r}")
+
+    def sizes(self, key: str) -> None:
+        value = list(getattr(self, key))
+        if not value or any(int(c) < 1 for c in value):
+            raise ValueError(
+                f"{self._name(key)} must be a non-empty list of sizes >= 1, got {value}"
+            )
+
+    def fraction(self, key: str) -> None:
+        value = getattr(self, key)
+        if value is not None and not 0.0 <= value <= 1.0:
+            raise ValueError(f"{self._name(key)} must be in [0, 1], got {value!r}")
+
+
+# ---- groups shared by the scripts ----------------------------------------------------------
+
+
+@dataclass
+class EnvConfig(_Checks):
+    """The environment: a preset of ``examples/configs/env/`` fills it (``env=<preset>``)."""
+
+    _group = "env"
+    name: str = option(
+        "ArmReach", "ArmReach, ArmReach-<N>, a Door-<arm>-v0 id or a gymnasium id (HalfCheetah-v5)"
+    )
+    num_joints: int = option(10, "ArmReach joints when name=ArmReach")
+    kwargs: dict[str, Any] = option({}, "extra env constructor arguments (env.kwargs.<key>=...)")
+    expert_path: str | None = option(
+        None, "expert policy (save_policy files, or a folder holding one) for non-ArmReach envs"
+    )
+    max_episode_steps: int = option(1000, "episode cap of demos and evaluation")
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise ValueError("env.name must be set (e.g. env=HalfCheetah-v5 or env.name=Hopper-v5)")
+        self.positive("num_joints", "max_episode_steps")
+
+
+@dataclass
+class ComputeConfig(_Checks):
+    """Where and how the networks compute."""
+
+    _group = "compute"
+    compile: str = option(
+        "auto",
+        "compile the SAC step (and discriminator update): auto (fall back to eager), true, false",
+    )
+    compile_mode: str | None = option(
+        None, "torch.compile mode, e.g. reduce-overhead (CUDA graphs on a GPU)"
+    )
+    threads: int = option(2, "torch CPU threads")
+    matmul_precision: str = option(
+        "ieee",
+        "float32 matmul precision: ieee (full float32), bf16 (CPU oneDNN bf16 products with "
+        "float32 accumulation, AVX512-BF16/AMX CPUs) or tf32 (CUDA)",
+    )
+
+    def __post_init__(self) -> None:
+        self.compile = str(self.compile).lower()
+        self.choice("compile", ("auto", "true", "false"))
+        self.positive("threads")
+        self.choice("matmul_precision", ("ieee", "bf16", "tf32"))
+
+    @property
+    def compile_flag(self) -> bool | str:
+        """``compile`` as the builders take it: ``"auto"``, ``True`` or ``False``."""
+        return {"auto": "auto", "true": True, "false": False}[self.compile]
+
+
+# ---- examples/lapal_sac.py ---------------------------------------------------------------
+
+
+@dataclass
+class DemosConfig(_Checks):
+    _group = "demos"
+    num: int = option(64, "expert episodes")
+    path: str | None = option(
+        None, "demonstrations folder, loaded if it exists, else written (default <run>/demos)"
+    )
+    noise: float = option(
+        0.03, "ArmReach demonstrator's task-space noise (fraction of reach per step)"
+    )
+
+    def __post_init__(self) -> None:
+        self.positive("num")
+        self.non_negative("noise")
+
+
+@dataclass
+class CollectorConfig(_Checks):
+    _group = "collector"
+    total_frames: int = option(30_000, "env frames of adversarial training")
+    num_envs: int = option(8, "envs stepped together by the collector")
+    frames_per_batch: int = option(64, "frames per collector batch")
+    init_random_frames: int = option(
+        2_000, "uniform random (latent) actions before the policy acts"
+    )
+    max_wall_s: float | None = option(
+        None, "stop (evaluate, checkpoint, summarise) once the run has taken this many seconds"
+    )
+
+    def __post_init__(self) -> None:
+        self.positive("total_frames", "num_envs", "frames_per_batch")
+        self.non_negative("init_random_frames")
+        self.positive("max_wall_s", allow_none=True)
+
+
+@dataclass
+class CVAEConfig(_Checks):
+    _group = "cvae"
+    latent_dim: int = option(4, "latent action dimension (paper: 4)")
+    iterations: int = option(4_000, "CVAE pre-training steps (authors: 100k on MuJoCo)")
+    beta: float = option(1e-3, "KL weight of the CVAE")
+    lr: float = option(3e-4, "CVAE learning rate")
+
+    def __post_init__(self) -> None:
+        self.positive("latent_dim", "iterations", "lr")
+        self.non_negative("beta")
+
+
+@dataclass
+class DiscriminatorConfig(_Checks):
+    _group = "discriminator"
+    lr: float = option(3e-4, "discriminator learning rate (paper: 3e-5 over 6M frames)")
+    every_frames: int = option(4, "env frames per discriminator update (paper: 256)")
+    reward_form: str = option(
+        "log_d", "log_d (log D, authors' configs), gail (-log(1-D)) or airl (logit)"
+    )
+    gradient_penalty: float = option(0.0, "gradient-penalty weight")
+    spectral_norm: bool = option(False, "spectral norm on the discriminator's layers")
+
+    def __post_init__(self) -> None:
+        self.positive("lr", "every_frames")
+        self.choice("reward_form", ("log_d", "gail", "airl"))
+        self.non_negative("gradient_penalty")
+
+
+@dataclass
+class SACConfig(_Checks):
+    _group = "sac"
+    loss: str = option(
+        "fast", "fast (FastSACLoss, batched critics) or torchrl (torchrl.objectives.SACLoss)"
+    )
+    lr: float = option(3e-4, "actor, critic and alpha learning rate")
+    alpha_init: float = option(0.05, "initial entropy coefficient (tuned automatically after)")
+    gamma: float = option(0.99, "discount")
+    tau: float = option(0.005, "target network soft-update rate")
+    actor_cells: list[int] = option([256, 256, 256], "actor hidden sizes (paper)")
+    critic_cells: list[int] = option([256, 256], "critic hidden sizes (paper)")
+    batch_size: int = option(256, "SAC and discriminator batch size")
+    buffer_size: int = option(1_000_000, "agent replay buffer capacity")
+    utd: float = option(1.0, "SAC updates per env frame")
+    env_reward: bool = option(
+        False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
+    )
+
+    def __post_init__(self) -> None:
+        self.choice("loss", ("fast", "torchrl"))
+        self.positive("lr", "alpha_init", "tau", "batch_size", "buffer_size", "utd")
+        self.fraction("gamma")
+        self.sizes("actor_cells")
+        self.sizes("critic_cells")
+
+
+@dataclass
+class TaskAwareConfig(_Checks):
+    _group = "task_aware"
+    consistency_weight: float = option(
+        1.0, "weight of the encoder/decoder expert-reconstruction terms (0: none)"
+    )
+    encoder_lr: float | None = option(None, "encoder learning rate (default discriminator.lr)")
+    decoder_lr: float | None = option(None, "decoder learning rate (default sac.lr)")
+
+    def __post_init__(self) -> None:
+        self.non_negative("consistency_weight")
+        self.positive("encoder_lr", "decoder_lr", allow_none=True)
+
+
+@dataclass
+class EvalConfig(_Checks):
+    _group = "eval"
+    every_frames: int = option(5_000, "env frames between evaluations")
+    episodes: int = option(32, "deterministic episodes per evaluation")
+
+    def __post_init__(self) -> None:
+        self.positive("every_frames", "episodes")
+
+
+@dataclass
+class LoggerConfig(_Checks):
+    _group = "logger"
+    backend: str = option("csv", "csv, wandb or none")
+    wandb_mode: str = option("offline", "offline or online (logger.backend=wandb)")
+
+    def __post_init__(self) -> None:
+        self.choice("backend", ("csv", "wandb", "none"))
+        self.choice("wandb_mode", ("offline", "online"))
+
+
+@dataclass
+class RunConfig(_Checks):
+    _group = "run"
+    dir: str = option("runs", "parent folder of run folders")
+    name: str | None = option(None, "run folder name (default <env>__<algo>__<seed>__<time>)")
+    resume: bool = option(False, "continue <run.dir>/<run.name> from its checkpoint.pt")
+    save_replay: bool = option(
+        True, "write the replay buffer (<run>/replay) with each checkpoint, restored on resume"
+    )
+    progress: bool = option(True, "progress bars")
+
+    def __post_init__(self) -> None:
+        if self.resume and not self.name:
+            raise ValueError("run.resume=true needs run.name=<the run folder to continue>")
+
+
+@dataclass
+class LapalSACConfig(_Checks):
+    """``examples/lapal_sac.py``: LAPAL (or GAIL) with SAC, end to end."""
+
+    algo: str = option("lapal", "lapal (latent actions, see mode) or gail (no latent space)")
+    mode: str = option(
+        "task_agnostic",
+        "LAPAL mode: task_agnostic (frozen CVAE) or task_aware (encoder trained with the "
+        "discriminator, decoder with the policy, critic on env actions)",
+    )
+    seed: int = option(0, "seed of torch, envs and demos")
+    device: str = option("cpu", "torch device of networks, replay storage and sampling (cpu, cuda)")
+    env: EnvConfig = group(EnvConfig, "the environment (env=<preset>)")
+    demos: DemosConfig = group(DemosConfig, "expert demonstrations")
+    collector: CollectorConfig = group(CollectorConfig, "env frames and their collection")
+    cvae: CVAEConfig = group(CVAEConfig, "the latent action space (LAPAL)")
+    discriminator: DiscriminatorConfig = group(DiscriminatorConfig, "the discriminator and reward")
+    sac: SACConfig = group(SACConfig, "SAC")
+    task_aware: TaskAwareConfig = group(TaskAwareConfig, "task-aware LAPAL (mode=task_aware)")
+    eval: EvalConfig = group(EvalConfig, "deterministic evaluations")
+    compute: ComputeConfig = group(ComputeConfig, "compilation, threads, precision")
+    logger: LoggerConfig = group(LoggerConfig, "metrics logging")
+    run: RunConfig = group(RunConfig, "the run folder, checkpoints and resume")
+
+    def __post_init__(self) -> None:
+        self.choice("algo", ("lapal", "gail"))
+        self.choice("mode", ("task_agnostic", "task_aware"))
+        if self.algo == "lapal" and self.mode == "task_aware" and self.sac.loss != "fast":
+            raise ValueError("mode=task_aware needs sac.loss=fast (TaskAwareSACLoss)")
+
+
+# ---- examples/train_expert.py ------------------------------------------------------------
+
+
+@dataclass
+class ExpertCollectorConfig(CollectorConfig):
+    total_frames: int = option(3_000_000, "env frames at most")
+    num_envs: int = option(1, "envs stepped together")
+    frames_per_batch: int = option(1000, "frames per collector batch")
+    init_random_frames: int = option(10_000, "uniform random actions before the policy acts")
+
+
+@dataclass
+class ExpertSACConfig(_Checks):
+    _group = "sac"
+    lr: float = option(3e-4, "actor, critic and alpha learning rate")
+    alpha_init: float = option(1.0, "initial entropy coefficient (tuned automatically)")
+    gamma: float = option(0.99, "discount")
+    tau: float = option(0.005, "target soft-update rate")
+    cells: list[int] = option([256, 256], "actor and critic hidden sizes")
+    batch_size: int = option(256, "SAC batch size")
+    buffer_size: int = option(1_000_000, "replay capacity")
+    utd: float = option(1.0, "SAC updates per env frame")
+    loss_function: str = option(
+        "l2", "critic loss: l2 (SB3/CleanRL's squared TD error) or smooth_l1 (TorchRL's default)"
+    )
+
+    def __post_init__(self) -> None:
+        self.positive("lr", "alpha_init", "tau", "batch_size", "buffer_size", "utd")
+        self.fraction("gamma")
+        self.sizes("cells")
+        self.choice("loss_function", ("l2", "smooth_l1"))
+
+
+@dataclass
+class ExpertEvalConfig(_Checks):
+    _group = "eval"
+    every_frames: int = option(20_000, "env frames between evaluations")
+    episodes: int = option(5, "deterministic episodes per evaluation")
+    final_episodes: int = option(16, "deterministic episodes of the final evaluation")
+    target_return: float | None = option(
+        None,
+        "stop early once an evaluation's mean return reaches this, confirmed over "
+        "final_episodes episodes",
+    )
+    target_success: float | None = option(
+        None,
+        "with a success test (Door): stop early once an evaluation's success rate reaches "
+        "this (and target_return, if set), confirmed over final_episodes episodes",
+    )
+
+    def __post_init__(self) -> None:
+        self.positive("every_frames", "episodes", "final_episodes")
+        self.fraction("target_success")
+
+
+@dataclass
+class ExpertRunConfig(_Checks):
+    _group = "run"
+    out_dir: str | None = option(None, "output folder (default experts/<env folder>)")
+    resume: bool = option(False, "continue out_dir from its checkpoint.pt")
+    save_replay: bool = option(
+        True, "write the replay buffer (<out_dir>/replay) with each checkpoint, for an exact resume"
+    )
+    progress: bool = option(True, "progress bar")
+
+
+@dataclass
+class ExpertConfig(_Checks):
+    """``examples/train_expert.py``: a SAC expert on an env's true reward."""
+
+    seed: int = option(0, "seed of torch and the envs")
+    device: str = option("cpu", "torch device of networks, replay storage and sampling")
+    env: EnvConfig = group(EnvConfig, "the environment (env=<preset>)")
+    collector: ExpertCollectorConfig = group(ExpertCollectorConfig, "env frames")
+    sac: ExpertSACConfig = group(ExpertSACConfig, "SAC")
+    eval: ExpertEvalConfig = group(ExpertEvalConfig, "evaluations and early stopping")
+    compute: ComputeConfig = group(ComputeConfig, "compilation, threads, precision")
+    run: ExpertRunConfig = group(ExpertRunConfig, "the output folder and resume")
+
+
+# ---- examples/make_demos.py --------------------------------------------------------------
+
+
+@dataclass
+class DemosScriptConfig(_Checks):
+    """``examples/make_demos.py``: expert demonstrations written to a folder."""
+
+    num: int = option(64, "deterministic expert episodes")
+    seed: int = option(0, "seed of the envs' initial states")
+    num_envs: int = option(8, "envs stepped together")
+    out_dir: str | None = option(None, "output folder (default demos/<env folder>)")
+    threads: int = option(2, "torch CPU threads")
+    env: EnvConfig = group(
+        EnvConfig, "the environment (env=<preset>); env.expert_path is the expert"
+    )
+
+    def __post_init__(self) -> None:
+        self.positive("num", "num_envs", "threads")
+
+
+# ---- examples/transfer.py ----------------------------------------------------------------
+
+
+@dataclass
+class TransferCVAEConfig(_Checks):
+    _group = "cvae"
+    iterations: int | None = option(None, "target CVAE training steps (default: the source's)")
+    beta: float | None = option(None, "target CVAE KL weight (default: the source CVAE's)")
+    lr: float = option(3e-4, "target CVAE and behaviour-cloning learning rate")
+    batch_size: int = option(256, "target CVAE and behaviour-cloning batch size")
+
+    def __post_init__(self) -> None:
+        self.positive("iterations", allow_none=True)
+        self.positive("lr", "batch_size")
+
+
+@dataclass
+class TransferConfig(_Checks):
+    """``examples/transfer.py``: a latent policy behind a new robot's decoder."""
+
+    source_run: str = option("", "finished examples/lapal_sac.py run folder (policy.*, cvae.*)")
+    demos_path: str | None = option(
+        None, "target demonstrations folder, loaded if it exists, else written"
+    )
+    num_demos: int = option(64, "target demonstration episodes (paper: 64)")
+    episodes: int = option(16, "deterministic evaluation episodes per row (paper: 16)")
+    seed: int = option(0, "seed of the trainings, the target env and the demos")
+    threads: int = option(2, "torch CPU threads")
+    out_dir: str | None = option(None, "output folder (default <source_run>/transfer/<target>)")
+    render: bool = option(False, "robosuite: also write frames.png and episodes.gif")
+    progress: bool = option(True, "progress bars")
+    env: EnvConfig = group(
+        EnvConfig, "the TARGET robot's env (env=<preset>); env.expert_path is its expert"
+    )
+    cvae: TransferCVAEConfig = group(TransferCVAEConfig, "the target robot's CVAE")
+
+    def __post_init__(self) -> None:
+        if not self.source_run:
+            raise ValueError("source_run=<a finished examples/lapal_sac.py run folder> is required")
+        self.positive("num_demos", "episodes", "threads")
+
+
+# ---- Hydra glue --------------------------------------------------------------------------
+
+
+def _fields(cls: type) -> list[dataclasses.Field]:
+    return [f for f in dataclasses.fields(cls) if not f.name.startswith("_")]
+
+
+def config_help(cls: type, doc: str | None = None) -> str:
+    """The ``--help`` text: ``doc``, then every option as ``group.key=default  help``."""
+    hints = typing.get_type_hints(cls)
+    lines = [(doc or "").rstrip(), "", "Options (key=value; groups as group.key=value):"]
+    instance = cls.__new__(cls)  # defaults without running __post_init__ (source_run="" etc.)
+    for f in _fields(cls):
+        default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+        object.__setattr__(instance, f.name, default)
+        if dataclasses.is_dataclass(hints[f.name]):
+            lines.append(f"  {f.name}:  {f.metadata.get('help', '')}")
+            for sub in _fields(hints[f.name]):
+                value = getattr(default, sub.name)
+                lines.append(f"    {f.name}.{sub.name}={value!r}  {sub.metadata.get('help', '')}")
+        else:
+            lines.append(f"  {f.name}={default!r}  {f.metadata.get('help', '')}")
+    lines += [
+        "",
+        "Presets: env=<name> (examples/configs/env/). Seed sweeps: --multirun seed=0,1,2.",
+        "Print the composed config: --cfg job.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def register_configs(name: str, cls: type, doc: str | None = None) -> None:
+    """Stores ``cls`` in Hydra's ``ConfigStore`` as ``<name>_schema`` and its ``--help`` text.
+
+    The script's YAML lists ``<name>_schema`` first in its defaults and overrides
+    ``hydra/help`` with ``<name>``.
+    """
+    from hydra.core.config_store import ConfigStore
+
+    store = ConfigStore.instance()
+    store.store(name=f"{name}_schema", node=cls)
+    # Hydra's help template goes through OmegaConf: escape interpolation markers.
+    template = config_help(cls, doc).replace("${", "\\${")
+    store.store(group="hydra/help", name=name, node={"template": template})
+
+
+def to_dict(cfg: Any) -> dict:
+    """A config dataclass as a plain nested dict (JSON-ready), private fields left out."""
+    if dataclasses.is_dataclass(cfg):
+        return {f.name: to_dict(getattr(cfg, f.name)) for f in _fields(type(cfg))}
+    if isinstance(cfg, list | tuple):
+        return [to_dict(v) for v in cfg]  # type: ignore[return-value]
+    if isinstance(cfg, dict):
+        return {k: to_dict(v) for k, v in cfg.items()}
+    return cfg
+
+
+def hydra_main(name: str, cls: type, main: Any, doc: str | None, config_dir: str) -> Any:
+    """The command line of an example script: Hydra composes ``<config_dir>/<name>.yaml``.
+
+    The composed config is checked against ``cls`` (unknown keys and wrong types are
+    Hydra errors), turned into a ``cls`` instance (its ``__post_init__`` checks run) and
+    handed to ``main``. ``--help`` prints ``doc`` and every option; ``--multirun``
+    sweeps. Call the returned function with no arguments (Hydra reads ``sys.argv``).
+    """
+    import hydra
+    from omegaconf import OmegaConf
+
+    register_configs(name, cls, doc)
+
+    @hydra.main(config_path=config_dir, config_name=name, version_base=None)
+    def cli(cfg: Any) -> Any:
+        return main(OmegaConf.to_object(cfg))
+
+    return cli
+
+
+#: Grouped option -> the flat name the example scripts used before their configs were
+#: grouped (older run folders' ``config.json`` files hold these); unlisted keys keep
+#: their own name.
+FLAT_NAMES = {
+    ("env", "name"): "env",
+    ("env", "kwargs"): "env_kwargs",
+    ("demos", "num"): "num_demos",
+    ("demos", "path"): "demos_path",
+    ("demos", "noise"): "demo_noise",
+    ("cvae", "iterations"): "cvae_iterations",
+    ("cvae", "beta"): "cvae_beta",
+    ("cvae", "lr"): "cvae_lr",
+    ("discriminator", "lr"): "disc_lr",
+    ("discriminator", "every_frames"): "disc_every_frames",
+    ("sac", "loss"): "sac_loss",
+    ("eval", "every_frames"): "eval_every_frames",
+    ("eval", "episodes"): "eval_episodes",
+    ("logger", "backend"): "logger",
+    ("run", "dir"): "run_dir",
+    ("run", "name"): "exp_name",
+}
+
+
+def flat_config(config: dict) -> dict:
+    """A run folder's ``config.json`` with one flat key per option, grouped or not.
+
+    Readers of run folders (benchmarks, transfer) use it so that folders written before
+    and after the configs were grouped read alike. ``env_kwargs`` comes back a dict.
+
+    Examples:
+        >>> flat = flat_config(to_dict(LapalSACConfig(seed=2)))
+        >>> flat["env"], flat["latent_dim"], flat["disc_lr"], flat["seed"]
+        ('ArmReach', 4, 0.0003, 2)
+        >>> flat_config({"env": "Door-Panda-v0", "env_kwargs": "{}"})["env_kwargs"]
+        {}
+    """
+    import json
+
+    out: dict[str, Any] = {}
+    for key, value in config.items():
+        if isinstance(value, dict) and key != "env_kwargs":
+            for sub, sub_value in value.items():
+                out[FLAT_NAMES.get((key, sub), sub)] = sub_value
+        else:
+            out[key] = value
+    if isinstance(out.get("env_kwargs"), str):
+        out["env_kwargs"] = json.loads(out["env_kwargs"] or "{}")
+    return out
