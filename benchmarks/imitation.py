@@ -5,7 +5,7 @@ Usage::
     # runs examples/lapal_sac.py once per (algo, seed); resumable (finished runs are skipped)
     python benchmarks/imitation.py run --env HalfCheetah-v5 --frames 300000 --eval-every 20000 \\
         --seeds 0 1 2 --out benchmarks/mujoco/halfcheetah \\
-        expert_path=experts/halfcheetah/expert demos_path=demos/halfcheetah
+        demos.path=demos/halfcheetah
     # figure (mean ± std over seeds, expert at 1) and table of normalized return at budgets
     python benchmarks/imitation.py report --out benchmarks/mujoco/halfcheetah --budgets 100000 300000
 

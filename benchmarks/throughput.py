@@ -556,7 +556,7 @@ def markdown(update_rows, loop_rows, collection_rows, machine: str, args) -> str
             f"## SAC updates/s (batch 256, {'x'.join(map(str, args.cells))} actor and critics, "
             f"median of {args.repeats} x {args.updates} updates, round robin)\n\n"
             "`<config>@bf16`: the same built step timed with float32 matrix products run by "
-            "oneDNN on bfloat16-rounded inputs (float32 accumulation; `matmul_precision=bf16`); "
+            "oneDNN on bfloat16-rounded inputs (float32 accumulation; `compute.matmul_precision=bf16`); "
             "every other row uses full float32 products.\n"
         )
         envs = list(dict.fromkeys(r["env_dims"] for r in update_rows))

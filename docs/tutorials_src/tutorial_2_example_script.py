@@ -4,7 +4,7 @@ Running ``examples/lapal_sac.py``
 
 ``examples/lapal_sac.py`` is the end-to-end job: expert -> demonstrations -> CVAE
 pre-training -> adversarial imitation with SAC -> evaluation. This tutorial shows
-its configuration (``key=value`` overrides), where its outputs go, how to switch on
+its configuration (a Hydra config, ``examples/configs/lapal_sac.yaml``), where its outputs go, how to switch on
 wandb, and a small GAIL vs LAPAL comparison. Budgets are tiny so that it runs in a
 few minutes; the defaults (``python examples/lapal_sac.py``) take about four minutes
 on their own.
@@ -13,8 +13,12 @@ on their own.
 # %%
 # Options
 # -------
-# Every option is a ``key=value`` argument; ``--help`` lists them with defaults.
-# Unknown keys are errors, so a typo never silently falls back to a default.
+# The config is grouped (``env``, ``collector``, ``cvae``, ``discriminator``, ``sac``,
+# ``eval``, ``compute``, ``logger``, ``run``, ...); every option is a Hydra override
+# ``group.key=value`` and ``--help`` lists them with defaults and help. ``env=<preset>``
+# picks a file of ``examples/configs/env/``; ``--multirun seed=0,1,2`` sweeps seeds.
+# Unknown keys and wrong types are errors, so a typo never silently falls back to a
+# default, and values that cannot work (``collector.num_envs=0``) are refused by name.
 
 import json
 import subprocess
@@ -44,7 +48,7 @@ print(
         line
         for line in help_text.splitlines()
         if line.strip().startswith(
-            ("algo=", "mode=", "env=", "collector.total_frames=", "logger.backend=")
+            ("algo=", "mode=", "env.name=", "collector.total_frames=", "logger.backend=")
         )
     )
 )
@@ -75,11 +79,11 @@ print(proc.stdout[-1200:])
 # %%
 # Where the outputs go
 # --------------------
-# Each run writes ``<run_dir>/<exp_name>/`` (default name
+# Each run writes ``<run.dir>/<run.name>/`` (default name
 # ``<env>__<algo>__<seed>__<time>``): the resolved config, the cached
 # demonstrations, the evaluation curve, TorchRL's CSV logs, the learning-curve plot,
 # an atomic checkpoint written at every evaluation together with the filled part of
-# the replay buffer (``replay/``; ``resume=true`` continues from both) and
+# the replay buffer (``replay/``; ``run.resume=true`` continues from both) and
 # ``summary.json``.
 
 run = runs / "lapal"
@@ -108,7 +112,7 @@ ax.axis("off")
 # %%
 # wandb
 # -----
-# ``logger=wandb`` logs the same scalars to Weights & Biases; ``wandb_mode=offline``
+# ``logger.backend=wandb`` logs the same scalars to Weights & Biases; ``logger.wandb_mode=offline``
 # writes the run under the run folder, to be synced later with ``wandb sync``.
 
 proc = lapal_sac(

@@ -18,6 +18,7 @@ from torchrl_lapal.envs.transforms import DiscriminatorReward
 from torchrl_lapal.modules.functional import has_hooks
 from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.trainers.compiled import (
+    AdamState,
     CompiledStep,
     adam_update_,
     clip_grad_norm_,
@@ -244,7 +245,7 @@ class AdversarialRewardUpdater(CompiledStep):
             self.loss.action_encoder.train()
         out = None
         if self.compiled:
-            metrics = self._run_compiled((*self._adam_lists(), tensors))
+            metrics = self._run_compiled((self._adam_state(), tensors))
             if metrics is not None:  # else compiling failed: eager from now on
                 out = TensorDict(metrics, batch_size=[])
         if out is None:
@@ -273,11 +274,7 @@ class AdversarialRewardUpdater(CompiledStep):
 
     def _functional_step(
         self,
-        params: list[list[Tensor]],
-        exp_avg: list[list[Tensor]],
-        exp_avg_sq: list[list[Tensor]],
-        steps: list[list[Tensor]],
-        hyper: list[tuple[float, float, float, float]],
+        adam: AdamState,
         tensors: tuple[Tensor, ...],
     ) -> dict[str, Tensor]:
         names = self._param_names
@@ -288,11 +285,11 @@ class AdversarialRewardUpdater(CompiledStep):
             total = sum(v for k, v in out.items() if k.startswith("loss_"))
             return total, {k: v.detach() for k, v in out.items()}
 
-        grads, (_, metrics) = torch.func.grad_and_value(objective, has_aux=True)(params)
+        grads, (_, metrics) = torch.func.grad_and_value(objective, has_aux=True)(adam.params)
         with torch.no_grad():
             if self.max_grad_norm is not None:
                 clip_grad_norm_([g for gs in grads for g in gs], self.max_grad_norm)
-            adam_update_(params, grads, exp_avg, exp_avg_sq, steps, hyper)
+            adam_update_(adam, grads)
         return metrics
 
     def maybe_update(self, agent_batch: TensorDictBase, frames: int) -> int:
@@ -329,7 +326,8 @@ class DiscriminatorHook(TrainerHookBase):
     Args:
         updater (AdversarialRewardUpdater): the schedule and relabelling.
 
-    See ``tests/test_trainer_hook.py`` for a complete ``SACTrainer`` set-up.
+    The docs tutorial "LAPAL inside TorchRL's SACTrainer" (``docs/tutorials_src/
+    tutorial_4_sac_trainer.py``) trains LAPAL with ``SACTrainer`` and this hook.
 
     Examples:
         >>> import torch

@@ -12,12 +12,12 @@ from __future__ import annotations
 import types
 import warnings
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from torch import Tensor
 
-__all__ = ["CompiledStep", "adam_update_", "clip_grad_norm_", "unsupported_adam"]
+__all__ = ["AdamState", "CompiledStep", "adam_update_", "clip_grad_norm_", "unsupported_adam"]
 
 
 def unsupported_adam(optimizer: torch.optim.Optimizer) -> str:
@@ -29,21 +29,33 @@ def unsupported_adam(optimizer: torch.optim.Optimizer) -> str:
     return ""
 
 
-def adam_update_(
-    params: Sequence[Sequence[Tensor]],
-    grads: Sequence[Sequence[Tensor]],
-    exp_avg: Sequence[Sequence[Tensor]],
-    exp_avg_sq: Sequence[Sequence[Tensor]],
-    steps: Sequence[Sequence[Tensor]],
-    hyper: Sequence[tuple[float, float, float, float]],
-) -> None:
+class AdamState(NamedTuple):
+    """What a compiled step's Adam update reads and updates in place, per parameter group.
+
+    Built by :meth:`CompiledStep._adam_state` from a ``torch.optim.Adam``'s own
+    parameters and state tensors (so the optimiser's ``state_dict`` stays the truth),
+    and passed to the compiled step as one argument (a tuple to ``torch.compile``).
+    """
+
+    #: The parameters of each group.
+    params: list[list[Tensor]]
+    #: Adam's first and second moments, per parameter of each group.
+    exp_avg: list[list[Tensor]]
+    exp_avg_sq: list[list[Tensor]]
+    #: Adam's step counts (tensors), per parameter of each group.
+    steps: list[list[Tensor]]
+    #: Each group's ``(lr, beta1, beta2, eps)``, read at every step (a schedule may change lr).
+    hyper: list[tuple[float, float, float, float]]
+
+
+def adam_update_(adam: AdamState, grads: Sequence[Sequence[Tensor]]) -> None:
     """``torch.optim.Adam``'s single-tensor update, term for term, per parameter group.
 
-    Lists are per group (``hyper`` holds each group's ``(lr, beta1, beta2, eps)``);
-    runs under ``torch.no_grad`` inside a compiled step.
+    ``grads`` is per group like ``adam.params``; runs under ``torch.no_grad`` inside a
+    compiled step.
     """
     for ps, gs, ms, vs, ss, (lr, beta1, beta2, eps) in zip(
-        params, grads, exp_avg, exp_avg_sq, steps, hyper, strict=True
+        adam.params, grads, adam.exp_avg, adam.exp_avg_sq, adam.steps, adam.hyper, strict=True
     ):
         for p, g, m, v, s in zip(ps, gs, ms, vs, ss, strict=True):
             s.add_(1)
@@ -66,7 +78,7 @@ class CompiledStep:
     """Mixin: compiles ``self._functional_step`` and runs it, with Adam on :attr:`optimizer`.
 
     A subclass calls :meth:`_setup_compile` in its ``__init__``, builds the step's
-    arguments with :meth:`_adam_lists` and runs it with :meth:`_run_compiled`, which
+    arguments with :meth:`_adam_state` and runs it with :meth:`_run_compiled`, which
     returns ``None`` once it fell back to eager.
     """
 
@@ -116,8 +128,8 @@ class CompiledStep:
                     state["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
                     state["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
 
-    def _adam_lists(self) -> tuple[list, list, list, list, list]:
-        """Per-group lists of parameters, Adam moments and step counts, and each group's hyper."""
+    def _adam_state(self) -> AdamState:
+        """The optimiser's parameters, Adam moments, step counts and hyperparameters."""
         groups = self.optimizer.param_groups
         state = self.optimizer.state
         if self._state_lists is None or self._state_lists[0] is not state:
@@ -133,7 +145,7 @@ class CompiledStep:
             )
         _, params, exp_avg, exp_avg_sq, steps = self._state_lists
         hyper = [(g["lr"], *g["betas"], g["eps"]) for g in groups]  # read each step: lr may change
-        return params, exp_avg, exp_avg_sq, steps, hyper
+        return AdamState(params, exp_avg, exp_avg_sq, steps, hyper)
 
     def _own_step(self) -> Callable:
         """``self._functional_step`` on a copy of its code object.

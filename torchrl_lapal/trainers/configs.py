@@ -166,7 +166,8 @@ class ComputeConfig(_Checks):
     @property
     def compile_flag(self) -> bool | str:
         """``compile`` as the builders take it: ``"auto"``, ``True`` or ``False``."""
-        return {"auto": "auto", "true": True, "false": False}[self.compile]
+        flags: dict[str, bool | str] = {"auto": "auto", "true": True, "false": False}
+        return flags[self.compile]
 
 
 # ---- examples/lapal_sac.py ---------------------------------------------------------------
@@ -499,10 +500,8 @@ def config_help(cls: type, doc: str | None = None) -> str:
     """The ``--help`` text: ``doc``, then every option as ``group.key=default  help``."""
     hints = typing.get_type_hints(cls)
     lines = [(doc or "").rstrip(), "", "Options (key=value; groups as group.key=value):"]
-    instance = cls.__new__(cls)  # defaults without running __post_init__ (source_run="" etc.)
-    for f in _fields(cls):
+    for f in _fields(cls):  # defaults read from the fields: no __post_init__ (source_run="")
         default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
-        object.__setattr__(instance, f.name, default)
         if dataclasses.is_dataclass(hints[f.name]):
             lines.append(f"  {f.name}:  {f.metadata.get('help', '')}")
             for sub in _fields(hints[f.name]):
@@ -606,7 +605,8 @@ def flat_config(config: dict) -> dict:
     for key, value in config.items():
         if isinstance(value, dict) and key != "env_kwargs":
             for sub, sub_value in value.items():
-                out[FLAT_NAMES.get((key, sub), sub)] = sub_value
+                name = FLAT_NAMES.get((key, sub), str(sub))
+                out[name] = sub_value
         else:
             out[key] = value
     if isinstance(out.get("env_kwargs"), str):

@@ -12,7 +12,7 @@ from torch import Tensor
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from torchrl_lapal.objectives.sac import FastSACLoss
-from torchrl_lapal.trainers.compiled import CompiledStep, adam_update_
+from torchrl_lapal.trainers.compiled import AdamState, CompiledStep, adam_update_
 
 __all__ = ["SACUpdater"]
 
@@ -186,11 +186,7 @@ class SACUpdater(CompiledStep):
     # ---- compiled path ------------------------------------------------------------------------
     def _functional_step(
         self,
-        params: list[list[Tensor]],
-        exp_avg: list[list[Tensor]],
-        exp_avg_sq: list[list[Tensor]],
-        steps: list[list[Tensor]],
-        hyper: list[tuple[float, float, float, float]],
+        adam: AdamState,
         targets: list[Tensor],
         tensors: tuple[Tensor | None, ...],
         reward_inputs: tuple[Tensor, Tensor] | None,
@@ -216,29 +212,24 @@ class SACUpdater(CompiledStep):
             return total, torch.stack([o.detach() for o in out])
 
         grads, (_, metrics) = torch.func.grad_and_value(objective, has_aux=True)(
-            dict(zip(names, params, strict=True))
+            dict(zip(names, adam.params, strict=True))
         )
         with torch.no_grad():
-            adam_update_(params, [grads[n] for n in names], exp_avg, exp_avg_sq, steps, hyper)
-            critic = params[names.index("critic")]
+            adam_update_(adam, [grads[n] for n in names])
+            critic = adam.params[names.index("critic")]
             torch._foreach_lerp_(targets, critic, self.tau)
         return metrics
 
     def _compiled(self, batch: TensorDictBase) -> TensorDictBase:
         loss = self.loss
         assert isinstance(loss, FastSACLoss)
-        params, exp_avg, exp_avg_sq, steps, hyper = self._adam_lists()
         tensors = loss.batch_tensors(batch)
         reward_inputs = None
         if self.reward_fn is not None:
             reward_inputs = tuple(batch.get(k) for k in self.reward_keys)
         next_noise, noise = loss.draw_noise(tensors[0])
         args = (
-            params,
-            exp_avg,
-            exp_avg_sq,
-            steps,
-            hyper,
+            self._adam_state(),
             loss.target_parameters(),
             tensors,
             reward_inputs,

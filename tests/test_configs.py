@@ -1,0 +1,150 @@
+"""The Hydra configs of the example scripts, and every command the README shows."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from torchrl_lapal.trainers.configs import (
+    DemosScriptConfig,
+    ExpertConfig,
+    LapalSACConfig,
+    TransferConfig,
+    flat_config,
+    register_configs,
+    to_dict,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "examples" / "configs"
+SCRIPTS = {
+    "lapal_sac": LapalSACConfig,
+    "train_expert": ExpertConfig,
+    "make_demos": DemosScriptConfig,
+    "transfer": TransferConfig,
+}
+
+
+def _compose(name: str, overrides: list[str] | None = None):
+    register_configs(name, SCRIPTS[name])
+    with initialize_config_dir(config_dir=str(CONFIGS), version_base=None):
+        return compose(config_name=name, overrides=overrides or [])
+
+
+@pytest.mark.parametrize("name", sorted(SCRIPTS))
+def test_yaml_values_are_the_schema_defaults(name):
+    """Each script's YAML sets what its dataclass holds (apart from the env preset)."""
+    composed = OmegaConf.to_container(_compose(name))
+    composed.pop("hydra", None)
+    schema = OmegaConf.to_container(OmegaConf.structured(SCRIPTS[name]))
+    composed_env, schema_env = composed.pop("env"), schema.pop("env")
+    assert composed == schema
+    assert set(composed_env) == set(schema_env)
+
+
+@pytest.mark.parametrize("preset", sorted(p.stem for p in (CONFIGS / "env").glob("*.yaml")))
+def test_every_env_preset_composes_into_a_valid_config(preset):
+    if preset == "gym":  # needs env.name
+        with pytest.raises(ValueError, match=r"env\.name must be set"):
+            OmegaConf.to_object(_compose("lapal_sac", ["env=gym"]))
+        cfg = OmegaConf.to_object(_compose("lapal_sac", ["env=gym", "env.name=Hopper-v5"]))
+        assert cfg.env.name == "Hopper-v5"
+        return
+    cfg = OmegaConf.to_object(_compose("lapal_sac", [f"env={preset}"]))
+    assert isinstance(cfg, LapalSACConfig)
+    assert cfg.env.name.split("-")[0] == preset.split("-")[0]
+    if cfg.env.expert_path is not None:  # presets name experts committed in the repository
+        assert (ROOT / cfg.env.expert_path).with_suffix(".json").is_file() or preset.startswith(
+            "Door"
+        )
+
+
+def test_bad_values_are_refused_with_the_option_named():
+    with pytest.raises(ValueError, match=r"collector\.num_envs must be > 0, got 0"):
+        OmegaConf.to_object(_compose("lapal_sac", ["collector.num_envs=0"]))
+    with pytest.raises(ValueError, match=r"logger\.wandb_mode must be one of"):
+        OmegaConf.to_object(_compose("lapal_sac", ["logger.wandb_mode=offlne"]))
+    with pytest.raises(ValueError, match=r"sac\.actor_cells must be a non-empty list"):
+        OmegaConf.to_object(_compose("lapal_sac", ["sac.actor_cells=[0]"]))
+    with pytest.raises(ValueError, match=r"needs sac\.loss=fast"):
+        OmegaConf.to_object(_compose("lapal_sac", ["mode=task_aware", "sac.loss=torchrl"]))
+    with pytest.raises(ValueError, match="source_run"):
+        OmegaConf.to_object(_compose("transfer"))
+
+
+def test_flat_config_reads_grouped_and_flat_run_folders_alike():
+    grouped = flat_config(to_dict(LapalSACConfig()))
+    for key, value in (("cvae_iterations", 4000), ("disc_every_frames", 4), ("exp_name", None)):
+        assert grouped[key] == value
+    old = {"env": "HalfCheetah-v5", "env_kwargs": '{"a": 1}', "cvae_iterations": 7}
+    assert flat_config(old) == {
+        "env": "HalfCheetah-v5",
+        "env_kwargs": {"a": 1},
+        "cvae_iterations": 7,
+    }
+    assert json.loads(json.dumps(to_dict(ExpertConfig())))["sac"]["cells"] == [256, 256]
+
+
+# ---- the README's commands ------------------------------------------------------------------
+
+#: Appended to every README command: a tiny budget (later overrides win in Hydra).
+TINY = [
+    "demos.num=4",
+    "collector.total_frames=128",
+    "collector.frames_per_batch=64",
+    "collector.num_envs=2",
+    "collector.init_random_frames=64",
+    "cvae.iterations=10",
+    "eval.every_frames=128",
+    "eval.episodes=2",
+    "env.max_episode_steps=40",
+    "sac.batch_size=16",
+    "sac.actor_cells=[16]",
+    "sac.critic_cells=[16]",
+    "compute.compile=false",
+    "compute.threads=1",
+    "run.progress=false",
+    "logger.backend=none",
+]
+
+
+def readme_commands() -> list[str]:
+    """Lines starting ``python examples/`` in the README's ```bash blocks."""
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```bash\n(.*?)```", text, flags=re.S)
+    return [
+        line.strip()
+        for b in blocks
+        for line in b.splitlines()
+        if line.strip().startswith("python examples/")
+    ]
+
+
+def test_the_readme_shows_the_main_commands():
+    commands = readme_commands()
+    assert "python examples/lapal_sac.py" in commands
+    assert any("algo=gail" in c for c in commands)
+    assert any("--multirun seed=" in c for c in commands)
+
+
+@pytest.mark.parametrize("command", sorted(set(readme_commands())))
+def test_readme_command_runs(command, tmp_path):
+    argv = shlex.split(command, comments=True)
+    if any(a.startswith("env=") and ("Cheetah" in a or "Walker" in a) for a in argv):
+        pytest.importorskip("mujoco")
+    argv = [sys.executable, *argv[1:], *TINY, f"run.dir={tmp_path}"]
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summaries = list(tmp_path.glob("*/summary.json"))
+    seeds = re.search(r"--multirun seed=([\d,]+)", command)
+    assert len(summaries) == (len(seeds.group(1).split(",")) if seeds else 1)
+    for path in summaries:
+        assert json.loads(path.read_text())["env_frames"] >= 128
