@@ -39,7 +39,8 @@ def run_seeds(out: Path, n: int, algo: str, seeds: list[int], args) -> subproces
     if not todo:
         return None
     name = f"ArmReach-{n}__{algo}__${{seed}}"  # Hydra fills in each run's seed
-    cmd = example_command(f"ArmReach-{n}", algo, todo, out, name, args)
+    # Unfinished seeds start over (a sweep is short; their folders may hold a partial run).
+    cmd = example_command(f"ArmReach-{n}", algo, todo, out, name, args, "run.overwrite=true")
     log = open(out / "runs" / f"ArmReach-{n}__{algo}.log", "w")  # noqa: SIM115 - closed with the process
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
 
@@ -126,6 +127,7 @@ def main() -> None:
     (args.out / "runs").mkdir(parents=True, exist_ok=True)
     todo = [(n, a) for n in args.joints for a in args.algos]
     running: list[subprocess.Popen] = []
+    started: list[subprocess.Popen] = []
     t0 = time.time()
     for n, algo in todo:  # each (N, algo) sweeps its seeds in one process, --jobs at a time
         while len(running) >= args.jobs:
@@ -138,9 +140,11 @@ def main() -> None:
                 flush=True,
             )
             running.append(proc)
-    for r in running:
-        r.wait()
+            started.append(proc)
+    failed = [r for r in started if r.wait() != 0]
     write_outputs(args.out, args)
+    if failed:  # a sweep's log is <out>/runs/ArmReach-<N>__<algo>.log
+        raise SystemExit(f"{len(failed)} sweep(s) failed; see the logs in {args.out / 'runs'}")
 
 
 if __name__ == "__main__":

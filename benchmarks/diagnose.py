@@ -7,7 +7,7 @@ Usage::
 
 For each run folder of ``examples/lapal_sac.py`` (``algo=lapal``) it loads the
 ``checkpoint.pt`` (CVAE and discriminator) and the run's demonstrations (its
-``demos_path``, else ``<run>/demos``) and measures, on every expert
+``demos.path``, else ``<run>/demos``) and measures, on every expert
 ``(state, action)`` pair:
 
 * the CVAE posterior: the median posterior standard deviation (of the pre-squash
@@ -23,7 +23,7 @@ For each run folder of ``examples/lapal_sac.py`` (``algo=lapal``) it loads the
   replaced means the verdict rests on the state, not on the latent action.
 
 Only task-agnostic LAPAL runs trained with a discriminator are accepted (the CVAE of a
-task-aware run moves during the game; an ``env_reward`` run never trains its
+task-aware run moves during the game; a ``sac.env_reward`` run never trains its
 discriminator).
 
 It prints a markdown table (one column per run) and writes it to ``--out`` when given,
@@ -69,7 +69,7 @@ def load_run(run: Path) -> tuple[dict, ActionCVAE, Discriminator, dict]:
         # Task-aware runs keep their moving encoder elsewhere; the frozen-CVAE view would mislead.
         raise ValueError(f"{run}: mode={config['mode']!r}; only task-agnostic runs are diagnosed")
     if config.get("env_reward"):
-        raise ValueError(f"{run}: env_reward=true, its discriminator was never trained")
+        raise ValueError(f"{run}: sac.env_reward=true, its discriminator was never trained")
     if config.get("demos_path"):
         # examples/lapal_sac.py runs from the repo root (the harness too): resolve from there
         demos_dir = Path(config["demos_path"])

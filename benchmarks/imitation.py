@@ -63,6 +63,13 @@ ALGO_OPTIONS = {
 }
 
 
+def env_overrides(env: str) -> list[str]:
+    """``env=<preset>`` where ``examples/configs/env/<env>.yaml`` exists, else the generic preset."""
+    if (ROOT / "examples" / "configs" / "env" / f"{env}.yaml").is_file():
+        return [f"env={env}"]
+    return ["env=gym", f"env.name={env}"]
+
+
 def example_command(
     env: str, algo: str, seed: int | list[int], out: Path, name: str, args, *extra: str
 ) -> list[str]:
@@ -79,7 +86,7 @@ def example_command(
         sys.executable,
         str(ROOT / "examples" / "lapal_sac.py"),
         *seeds,
-        f"env={env}",
+        *env_overrides(env),
         *ALGO_OPTIONS[algo],
         f"collector.total_frames={args.frames}",
         f"eval.every_frames={args.eval_every}",
@@ -97,7 +104,10 @@ def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen 
     run = out / "runs" / name
     if (run / "summary.json").is_file():
         return None
-    resume = ["run.resume=true"] if (run / "checkpoint.pt").is_file() else []  # crashed: continue
+    if (run / "checkpoint.pt").is_file():  # crashed: continue
+        resume = ["run.resume=true"]
+    else:  # crashed before its first checkpoint (or never started): start over
+        resume = ["run.overwrite=true"] if run.exists() else []
     cmd = example_command(env, algo, seed, out, name, args, *resume)
     log = open(out / "runs" / f"{name}.log", "a")  # noqa: SIM115 - closed with the process
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)

@@ -3,12 +3,12 @@
 Usage::
 
     python benchmarks/regimes.py run --env HalfCheetah-v5 --minutes 20 --out benchmarks/regimes \\
-        env.expert_path=experts/halfcheetah/expert demos.path=demos/halfcheetah
+        demos.path=demos/halfcheetah
     python benchmarks/regimes.py report --out benchmarks/regimes
 
 ``run`` starts both regimes of ``examples/lapal_sac.py`` at the same time, one torch
-thread each (the machine's two cores, one per run), each stopped by ``max_wall_s``;
-the regimes differ only in ``num_envs`` and ``utd``:
+thread each (the machine's two cores, one per run), each stopped by
+``collector.max_wall_s``; the regimes differ only in ``collector.num_envs`` and ``sac.utd``:
 
 * ``8envs_utd0.125``: the authors' regime, 8 envs and one SAC update per vector step;
 * ``1env_utd1``: one env, one SAC update per env frame.
@@ -29,6 +29,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+from imitation import env_overrides
+
 REGIMES = {
     "8envs_utd0.125": ["collector.num_envs=8", "sac.utd=0.125"],
     "1env_utd1": ["collector.num_envs=1", "sac.utd=1"],
@@ -42,7 +44,7 @@ def cmd_run(args) -> None:
         cmd = [
             sys.executable,
             str(ROOT / "examples" / "lapal_sac.py"),
-            f"env={args.env}",
+            *env_overrides(args.env),
             f"algo={args.algo}",
             f"seed={args.seed}",
             "compute.threads=1",

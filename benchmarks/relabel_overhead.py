@@ -7,7 +7,7 @@ Usage::
 Times in turn (round robin, one process) four steps built as in ``benchmarks/throughput.py``:
 ``full`` (the ``lapal`` step: in-step discriminator reward and one compiled discriminator
 update per 32 SAC updates), ``eager_disc_updates`` (the same with the discriminator
-updates run eagerly, as before they were compiled), ``no_disc_updates`` (the ``full``
+updates run eagerly, uncompiled), ``no_disc_updates`` (the ``full``
 step called with frames=0, so no discriminator update is ever due: the in-step reward
 only) and ``fast_sac`` (the compiled SAC step on the batch's own reward). Prints each
 one's median updates/s and the median over repeats of the extra time per update

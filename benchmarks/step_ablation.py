@@ -13,18 +13,19 @@ robin, ``--repeats`` x ``--updates`` updates each). Variants:
 - ``sleef_tanh``: ``decompose_tanh=False`` (Sleef's vectorised ``tanh``) for the SAC step
   and the discriminator update;
 - ``addmm_bias``: the bias inside the GEMMs (``F.linear`` / ``baddbmm``) in the SAC
-  networks and the discriminator, as before ``torchrl_lapal.modules.functional.linear``:
-  Inductor then emits ``addmm``, which copies the broadcast bias into each output first;
+  networks and the discriminator, instead of ``torchrl_lapal.modules.functional.linear``'s
+  matmul plus separate bias add: Inductor then emits ``addmm``, which copies the broadcast
+  bias into each output first;
 - ``obs_x_weight`` / ``weight_x_obs``: the critics' first-layer GEMM always as
   ``obs @ W^T`` (its weight gradient comes out transposed and Adam reads it across the
   rows) / always as ``W @ obs^T`` (the hidden activations come out transposed);
   ``current`` picks the second when the observation has more features than the batch
   has rows (Humanoid), the first otherwise;
-- ``all_undone``: the three together, the compiled SAC step as of commit ``b6f2f86``
-  (the discriminator update, compiled since session 9, stays compiled).
+- ``all_undone``: ``sleef_tanh``, ``addmm_bias`` and ``obs_x_weight`` together (the
+  discriminator update stays compiled in every variant).
 
-The undone variants swap the earlier formulation in on their own loss/discriminator
-instance only (subclasses whose methods see the earlier helper functions), so every
+The undone variants swap the alternative formulation in on their own loss/discriminator
+instance only (subclasses whose methods see the alternative helper functions), so every
 variant compiles its own graph. Prints per-variant medians and, for each variant, the
 median over repeats of its rate divided by ``current``'s in the same repeat; writes
 ``ablation.csv`` and ``ablation.md`` under ``--out``.
@@ -54,7 +55,7 @@ VARIANTS = ("current", "sleef_tanh", "addmm_bias", "obs_x_weight", "weight_x_obs
 DIMS = {**T.DIMS, "ArmReach-10": (26, 10)}
 
 
-# ---- the earlier formulations ---------------------------------------------------------------
+# ---- the alternative formulations ------------------------------------------------------------
 def _addmm_mlp(params, x, activations):
     n = len(params) // 2
     for i in range(n):

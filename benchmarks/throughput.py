@@ -25,9 +25,8 @@ and summarised in ``table.md``:
   - ``lapal_eager``: the same, eager, discriminator updates included (what runs where
     ``torch.compile`` is unavailable);
   - ``lapal_pywrapper``: the same, compiled with Inductor's Python wrapper instead of
-    the C++ one (``cpp_wrapper=False`` for the SAC step and, since session 9, the
-    discriminator update; the compiled path before the C++ wrapper became the CPU
-    default);
+    the C++ one (``cpp_wrapper=False`` for the SAC step and the discriminator update;
+    the library's CPU default is the C++ wrapper);
   - ``gail``: the same GAIL step (critic and discriminator on the env action);
   - ``sb3``: Stable-Baselines3 ``SAC.train`` on its own replay buffer (if installed:
     ``pip install -e ".[bench]"``).
@@ -697,14 +696,14 @@ def main(argv=None) -> None:
         if name in args.sections:
             rows[name] = bench(args)
             write_csv(out / f"{name}.csv", rows[name])
-        else:  # table.md also summarises sections measured by an earlier run into --out
+        else:  # table.md also summarises sections another invocation measured into --out
             rows[name] = read_csv(out / f"{name}.csv")
     update_rows, loop_rows, collection_rows = rows["updates"], rows["loop"], rows["collection"]
     table = markdown(update_rows, loop_rows, collection_rows, machine, args)
     reused = [name for name in sections if name not in args.sections and rows[name]]
     if reused:
         table += (
-            f"\nSections {', '.join(reused)} were read from the CSVs an earlier run left in "
+            f"\nSections {', '.join(reused)} were read from the CSVs another invocation left in "
             f"`{out}` (same machine; see the git history of those files for its command).\n"
         )
     table += f"\nTotal benchmark wall time: {time.time() - t0:.0f} s.\n"

@@ -36,6 +36,7 @@ from pathlib import Path
 import torch
 
 from torchrl_lapal.data import (
+    claim_run_folder,
     episode_returns,
     load_checkpoint,
     load_or_collect_demonstrations,
@@ -58,7 +59,7 @@ from torchrl_lapal.trainers import (
     make_logger,
     random_policy,
 )
-from torchrl_lapal.trainers.configs import LapalSACConfig, hydra_main, to_dict
+from torchrl_lapal.trainers.configs import LapalSACConfig, hydra_main, resume_config, to_dict
 from torchrl_lapal.utils import set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
 
@@ -95,24 +96,53 @@ def build_options(cfg: LapalSACConfig) -> dict:
     }
 
 
+#: What a resumed run may change; every other option comes from its saved config.json.
+RESUME_SAFE = (
+    "collector.total_frames",
+    "collector.max_wall_s",
+    "eval.every_frames",
+    "compute.compile",
+    "compute.compile_mode",
+    "compute.threads",
+    "compute.matmul_precision",
+    "logger.backend",
+    "logger.wandb_mode",
+    "run.dir",
+    "run.name",
+    "run.resume",
+    "run.overwrite",
+    "run.save_replay",
+    "run.progress",
+)
+
+
 def main(cfg: LapalSACConfig) -> dict:
+    t_start = time.time()
+    if cfg.run.resume and cfg.run.name:  # continue with the run's own options
+        saved = Path(cfg.run.dir) / cfg.run.name / "config.json"
+        if saved.is_file():
+            cfg = resume_config(
+                LapalSACConfig, json.loads(saved.read_text()), cfg, safe=RESUME_SAFE
+            )
     algorithm = get_algorithm(cfg.algo, cfg.mode)  # the one place the variant is decided
     label = algorithm.label
-    if (
-        cfg.sac.env_reward
-    ):  # the oracle diagnostic: SAC on the env's reward, in env or latent actions
+    if cfg.sac.env_reward:  # the oracle diagnostic: SAC on the env's reward
         label = "sac_env_reward" if cfg.algo == "gail" else f"{label}_env_reward"
+    name = cfg.run.name or f"{cfg.env.name}__{label}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    run = Path(cfg.run.dir) / name
+    lock = claim_run_folder(run, resume=cfg.run.resume, overwrite=cfg.run.overwrite)
+    try:
+        return train(cfg, algorithm, label, name, run, t_start)
+    finally:
+        lock.release()
+
+
+def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_start: float) -> dict:
+    """The run itself, in its claimed folder ``run``."""
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.compute.threads)
     set_matmul_precision(cfg.compute.matmul_precision)
-    t_start = time.time()
     env_name = cfg.env.name
-    name = cfg.run.name or f"{env_name}__{label}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-    run = Path(cfg.run.dir) / name
-    if cfg.run.resume and not (run / "checkpoint.pt").is_file():
-        raise FileNotFoundError(
-            f"run.resume=true but there is no {run / 'checkpoint.pt'} to resume from"
-        )
     ckpt = load_checkpoint(run / "checkpoint.pt") if cfg.run.resume else None
     wall_before = float(ckpt.get("wall_s", 0.0)) if ckpt is not None else 0.0
 

@@ -17,7 +17,8 @@ metadata below); ``examples/lapal_sac.py demos.path=<out_dir>`` loads and valida
 The same seed gives the same episodes (the expert acts deterministically; the envs'
 initial states come from the seed).
 
-Horizons follow the authors: every episode lasts the env's 1000 steps. Walker2d, Ant
+Horizons follow the authors: every MuJoCo episode lasts the env's 1000 steps (Door:
+``env.max_episode_steps``, 500 in its presets). Walker2d, Ant
 and Humanoid are made with ``terminate_when_unhealthy=False`` (added to ``env.kwargs``
 unless it sets the key), so an expert that falls keeps its episode instead of ending it
 early; that removes absorbing states from the data, and with them the reward bias a

@@ -49,6 +49,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl_lapal.data import (
     TRANSITION_KEYS,
     UniformStorageSampler,
+    claim_run_folder,
     load_checkpoint,
     load_policy,
     restore_replay,
@@ -67,7 +68,7 @@ from torchrl_lapal.trainers import (
     evaluate_episodes,
     make_collector,
 )
-from torchrl_lapal.trainers.configs import ExpertConfig, hydra_main, to_dict
+from torchrl_lapal.trainers.configs import ExpertConfig, hydra_main, resume_config, to_dict
 from torchrl_lapal.utils import set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
 
@@ -79,20 +80,47 @@ def success_note(stats) -> str:
     return f", success {int(stats.successes.sum())}/{stats.successes.numel()}"
 
 
+#: What a resumed run may change; every other option comes from its saved config.json.
+RESUME_SAFE = (
+    "collector.total_frames",
+    "collector.max_wall_s",
+    "eval.every_frames",
+    "eval.target_return",
+    "eval.target_success",
+    "compute.compile",
+    "compute.compile_mode",
+    "compute.threads",
+    "compute.matmul_precision",
+    "run.out_dir",
+    "run.resume",
+    "run.overwrite",
+    "run.save_replay",
+    "run.progress",
+)
+
+
 def main(cfg: ExpertConfig) -> dict:
+    t_start = time.time()
+    out = Path(cfg.run.out_dir or Path("experts") / env_folder_name(cfg.env.name))
+    if cfg.run.resume and (out / "config.json").is_file():  # continue with the run's options
+        cfg = resume_config(
+            ExpertConfig, json.loads((out / "config.json").read_text()), cfg, safe=RESUME_SAFE
+        )
+    lock = claim_run_folder(out, resume=cfg.run.resume, overwrite=cfg.run.overwrite)
+    try:
+        return train(cfg, out, t_start)
+    finally:
+        lock.release()
+
+
+def train(cfg: ExpertConfig, out: Path, t_start: float) -> dict:
+    """The training itself, in its claimed folder ``out``."""
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.compute.threads)
     set_matmul_precision(cfg.compute.matmul_precision)
     env_name, sac, ev = cfg.env.name, cfg.sac, cfg.eval
-    t_start = time.time()
-    out = Path(cfg.run.out_dir or Path("experts") / env_folder_name(env_name))
     ckpt_path = out / "checkpoint.pt"
-    if cfg.run.resume and not ckpt_path.is_file():
-        raise FileNotFoundError(f"run.resume=true but there is no {ckpt_path} to resume from")
-    if not cfg.run.resume and ckpt_path.is_file():
-        raise FileExistsError(f"{ckpt_path} exists: pass run.resume=true or another run.out_dir")
     ckpt = load_checkpoint(ckpt_path) if cfg.run.resume else None
-    out.mkdir(parents=True, exist_ok=True)
     frames = ckpt["frames"] if ckpt is not None else 0
     (out / ("config.json" if ckpt is None else f"config.resume-{frames}.json")).write_text(
         json.dumps(to_dict(cfg), indent=2)
@@ -113,7 +141,13 @@ def main(cfg: ExpertConfig) -> dict:
         loss_function=sac.loss_function,
     )
     loss.make_value_estimator(gamma=sac.gamma)
-    sac_step = SACUpdater(loss, lr=sac.lr, tau=sac.tau, compile=cfg.compute.compile_flag)
+    sac_step = SACUpdater(
+        loss,
+        lr=sac.lr,
+        tau=sac.tau,
+        compile=cfg.compute.compile_flag,
+        compile_mode=cfg.compute.compile_mode,
+    )
     # Raw returns: there are no expert/random references to normalise with here.
     curve = EvalCurve(out / "eval.csv", expert_return=None, random_return=None)
     best, wall_before = -float("inf"), 0.0
@@ -238,6 +272,8 @@ def main(cfg: ExpertConfig) -> dict:
         restored_rows=restored,
         utd=sac.utd,
         eval_every_frames=ev.every_frames,
+        max_wall_s=cfg.collector.max_wall_s,
+        run_seconds=lambda: wall_before + time.time() - t_start,
         progress=cfg.run.progress,
         desc=env_name,
     ).run()
@@ -265,6 +301,7 @@ def main(cfg: ExpertConfig) -> dict:
         "episodes": ev.final_episodes,
         "deterministic": True,
         "stopped_at_target": reached,
+        "stopped_by_max_wall_s": loop.stopped_by_time,
         "command": "python examples/train_expert.py " + " ".join(map(shlex.quote, sys.argv[1:])),
         "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}, "
         f"{cfg.compute.matmul_precision} matmuls",

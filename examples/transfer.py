@@ -8,7 +8,7 @@ Usage::
     python examples/transfer.py source_run=runs/door-panda-lapal env=Door-IIWA-v0
     # a small ArmReach version: same joint count, other link lengths (the built-in expert)
     python examples/transfer.py source_run=runs/armreach env=ArmReach-6 \\
-        +env.kwargs.link_lengths=[0.35,0.25,0.18,0.12,0.06,0.04]
+        '+env.kwargs.link_lengths=[0.35,0.25,0.18,0.12,0.06,0.04]'
     python examples/transfer.py --help
 
 The configuration is ``examples/configs/transfer.yaml``: ``env`` is the target robot's

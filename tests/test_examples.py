@@ -237,3 +237,41 @@ def test_example_reuses_cached_demos_and_rejects_corrupt_ones(tmp_path):
         tmp_path, "algo=gail", "collector.total_frames=256", "run.name=c", f"demos.path={demos}"
     )
     assert third.returncode != 0 and "DemonstrationError" in third.stderr
+
+
+def test_a_run_folder_is_never_reused_silently(tmp_path):
+    first = _run(tmp_path, "discriminator.reward_form=gail")
+    assert first.returncode == 0, first.stderr[-3000:]
+    again = _run(tmp_path)  # same run.name, no resume: refused, nothing touched
+    assert again.returncode != 0 and "already holds a run" in again.stderr
+    assert "run.resume=true" in again.stderr and "run.overwrite=true" in again.stderr
+    # Resume continues with the run's saved options: those not given now come from it...
+    resumed = _run(tmp_path, "run.resume=true", "collector.total_frames=640")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    config = json.loads((tmp_path / "run" / "config.resume-512.json").read_text())
+    assert config["discriminator"]["reward_form"] == "gail"
+    assert config["collector"]["total_frames"] == 640  # a budget may change
+    # ...and a changed option that the saved state depends on is refused by name.
+    changed = _run(tmp_path, "run.resume=true", "cvae.latent_dim=3")
+    assert changed.returncode != 0
+    assert "cvae.latent_dim (the run has 4, now 3)" in changed.stderr
+    fresh = _run(tmp_path, "run.overwrite=true")  # explicit: delete and start over
+    assert fresh.returncode == 0, fresh.stderr[-3000:]
+    assert not (tmp_path / "run" / "config.resume-512.json").exists()
+
+
+def test_two_processes_cannot_write_one_run(tmp_path):
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / "run").mkdir()
+        (tmp_path / "run" / ".lock").write_text(str(holder.pid))
+        proc = _run(tmp_path)
+        assert proc.returncode != 0
+        assert f"is being written by process {holder.pid}" in proc.stderr
+    finally:
+        holder.kill()
+        holder.wait()
+    (tmp_path / "run" / ".lock").write_text(str(holder.pid))  # its writer is gone: taken over
+    proc = _run(tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert not (tmp_path / "run" / ".lock").exists()  # released at the end

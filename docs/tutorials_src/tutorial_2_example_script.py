@@ -6,7 +6,7 @@ Running ``examples/lapal_sac.py``
 pre-training -> adversarial imitation with SAC -> evaluation. This tutorial shows
 its configuration (a Hydra config, ``examples/configs/lapal_sac.yaml``), where its outputs go, how to switch on
 wandb, and a small GAIL vs LAPAL comparison. Budgets are tiny so that it runs in a
-few minutes; the defaults (``python examples/lapal_sac.py``) take about four minutes
+few minutes; the defaults (``python examples/lapal_sac.py``) take about four and a half minutes
 on their own.
 """
 

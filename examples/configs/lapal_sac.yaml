@@ -66,6 +66,7 @@ run:
   dir: runs
   name: null
   resume: false
+  overwrite: false
   save_replay: true
   progress: true
 

@@ -42,6 +42,7 @@ compute:
 run:
   out_dir: null
   resume: false
+  overwrite: false
   save_replay: true
   progress: true
 

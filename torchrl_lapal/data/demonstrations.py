@@ -13,10 +13,12 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_lapal.data.finite import MAX_ABS, find_non_finite
 from torchrl_lapal.data.memmap import load_tensor_folder
 
 __all__ = [
     "DemonstrationError",
+    "check_action_bounds",
     "collect_demonstrations",
     "load_demonstrations",
     "load_or_collect_demonstrations",
@@ -180,9 +182,26 @@ def load_demonstrations(
     if not meta_file.is_file():
         raise DemonstrationError(f"no demonstrations at {path} (missing {_METADATA})")
     try:
-        meta = json.loads(meta_file.read_text())
+        meta = json.loads(meta_file.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise DemonstrationError(f"{meta_file}: metadata is not UTF-8 text ({err})") from err
     except json.JSONDecodeError as err:
         raise DemonstrationError(f"{meta_file}: metadata is not valid JSON ({err})") from err
+    if not isinstance(meta, dict):
+        raise DemonstrationError(
+            f"{meta_file}: metadata must be a JSON object, got a {type(meta).__name__}"
+        )
+    digests = meta.get("sha256")
+    missing = [
+        _key_str(k)
+        for k in REQUIRED_KEYS
+        if not isinstance(digests, dict) or _key_str(k) not in digests
+    ]
+    if missing:
+        raise DemonstrationError(
+            f"{meta_file}: no SHA-256 checksum for {missing}: a file without them cannot be "
+            "verified (write demonstrations with save_demonstrations)"
+        )
     if meta.get("format_version") != FORMAT_VERSION:
         raise DemonstrationError(
             f"{meta_file}: unsupported format_version {meta.get('format_version')!r} "
@@ -216,16 +235,52 @@ def load_or_collect_demonstrations(
     A folder that exists is loaded and validated (:func:`load_demonstrations`) against
     ``env``'s action width; otherwise ``num_episodes`` episodes of ``policy`` in ``env``
     are collected (:func:`collect_demonstrations`) and saved with ``metadata`` plus their
-    mean return. Returns the demonstrations and whether they were loaded.
+    mean return. Loaded demonstrations must fit ``env``: observation and action widths,
+    and actions inside its action bounds (:func:`check_action_bounds`), checked before
+    any training. Collection draws from a fork of torch's global random stream, so the
+    rest of a run is the same whether its demonstrations were cached or collected.
+    Returns the demonstrations and whether they were loaded.
     """
     path = Path(path)
     action_dim = env.action_spec.shape[-1]
     if (path / _METADATA).is_file():
-        return load_demonstrations(path, action_dim=action_dim), True
-    demos = collect_demonstrations(env, policy, num_episodes, max_steps=max_steps)
+        observation_dim = env.observation_spec["observation"].shape[-1]
+        demos = load_demonstrations(path, observation_dim=observation_dim, action_dim=action_dim)
+        check_action_bounds(demos, env, source=str(path))
+        return demos, True
+    # The collection's random numbers (a noisy expert, random resets) come from a fork of
+    # the global stream: what follows draws the same numbers whether demos were cached.
+    with torch.random.fork_rng(devices=[]):
+        demos = collect_demonstrations(env, policy, num_episodes, max_steps=max_steps)
     meta = {**(metadata or {}), "mean_return": float(episode_returns(demos).mean())}
     save_demonstrations(demos, path, metadata=meta)
     return demos, False
+
+
+def check_action_bounds(
+    demos: TensorDictBase, env: EnvBase, *, source: str, tolerance: float = 1e-4
+) -> None:
+    """Raises :class:`DemonstrationError` if an action lies outside ``env``'s action bounds.
+
+    Names the first offending transition, its action dimension, the value and the
+    bounds. Unbounded action specs are not checked.
+    """
+    space = getattr(env.action_spec, "space", None)
+    low, high = getattr(space, "low", None), getattr(space, "high", None)
+    if low is None or high is None:
+        return
+    low = low.reshape(-1, low.shape[-1])[0].to(demos["action"].dtype)
+    high = high.reshape(-1, high.shape[-1])[0].to(demos["action"].dtype)
+    action = demos["action"]
+    outside = (action < low - tolerance) | (action > high + tolerance)
+    if bool(outside.any()):
+        row, dim = (int(i) for i in outside.nonzero()[0])
+        raise DemonstrationError(
+            f"{source}: action {dim} of transition {row} is {float(action[row, dim]):g}, "
+            f"outside the env's bounds [{float(low[dim]):g}, {float(high[dim]):g}] "
+            f"({int(outside.any(-1).sum())} transitions out of bounds): demonstrations of "
+            "another env or controller?"
+        )
 
 
 def _digest(tensor: torch.Tensor) -> str:
@@ -266,10 +321,12 @@ def _validate(demos: TensorDictBase, *, source: str, meta: dict | None = None) -
                 raise DemonstrationError(
                     f"{source}: {name!r} must be floating point, got {value.dtype}"
                 )
-            if not bool(torch.isfinite(value).all()):
-                bad = int((~torch.isfinite(value)).sum())
+            if not bool((value.abs() <= MAX_ABS).all()):
+                bad = int((~(value.abs() <= MAX_ABS)).sum())
+                first = find_non_finite(demos, [key])
                 raise DemonstrationError(
-                    f"{source}: {name!r} holds {bad} non-finite values (NaN or inf)"
+                    f"{source}: {name!r} holds {bad} non-finite values (NaN, inf or "
+                    f"|x| > {MAX_ABS:g}); the first: {first}"
                 )
     if meta is not None:
         if meta.get("num_transitions") != n:

@@ -29,7 +29,9 @@ import warnings
 from pathlib import Path
 
 import torch
+from tensordict import TensorDictBase
 
+from torchrl_lapal.data.finite import NonFiniteError, check_finite
 from torchrl_lapal.data.memmap import load_tensor_folder
 
 _TOKEN = "_lapal_replay_token"  # ties a buffer object to the folder it was saved to or loaded from
@@ -234,14 +236,23 @@ def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -
             f"{path} was saved from a buffer of capacity {meta['capacity']}, "
             f"this one holds {replay.storage.max_size}: use the same buffer_size"
         )
+
+    def read(folder: Path) -> TensorDictBase:
+        piece = load_tensor_folder(folder)
+        check_finite(piece, where=f"replay rows in {folder}")
+        return piece
+
     try:
         if (path / _SNAPSHOT).exists():
-            replay.extend(load_tensor_folder(path / _SNAPSHOT))
+            replay.extend(read(path / _SNAPSHOT))
         replay.writer.load_state_dict(meta.get("snapshot_writer", meta["writer"]))
         for seg in meta.get("segments", []):
-            replay.extend(load_tensor_folder(path / seg["dir"]))
+            replay.extend(read(path / seg["dir"]))
         if len(replay) != meta["length"]:
             raise ValueError(f"{len(replay)} rows read, {meta['length']} saved")
+    except NonFiniteError:
+        replay.empty()  # bad data is never trained on: the run stops (restore_replay)
+        raise
     except (OSError, ValueError, KeyError, RuntimeError) as err:
         replay.empty()  # nothing half-loaded is left behind
         raise ValueError(f"{path} could not be read back: {err}") from err
@@ -260,6 +271,8 @@ def restore_replay(replay, path: str | Path, frames: int, label: str = "") -> in
         return 0
     try:
         n = load_replay_buffer(replay, path, frames=frames)
+    except NonFiniteError:
+        raise
     except ValueError as err:
         warnings.warn(f"[{label}] replay buffer not restored: {err}", stacklevel=2)
         return 0

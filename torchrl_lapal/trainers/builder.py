@@ -63,7 +63,7 @@ def make_expert_policy(
         return TensorDictModule(net, in_keys=["observation"], out_keys=["action"])
     if not expert_path:
         raise ValueError(
-            f"env {env_name!r} has no built-in expert: pass expert_path=<file saved by save_policy>"
+            f"env {env_name!r} has no built-in expert: pass env.expert_path=<file saved by save_policy> (expert_path= in Python)"
         )
     return load_policy(expert_path)
 
@@ -435,7 +435,9 @@ def build_imitation(
         compile_discriminator: the discriminator update's own setting (default: ``compile``).
         cvae_state: a trained CVAE's ``state_dict`` (of ``cvae_cells``, ``latent_dim``):
             used as is instead of pre-training one.
-        The others are the run options of ``examples/lapal_sac.py`` of the same names.
+        The others are ``examples/lapal_sac.py``'s options of the same meaning
+        (:class:`~torchrl_lapal.trainers.configs.LapalSACConfig`: ``disc_lr`` is
+        ``discriminator.lr``, ``cvae_iterations`` is ``cvae.iterations``, and so on).
 
     Examples:
         >>> from torchrl_lapal.data import collect_demonstrations

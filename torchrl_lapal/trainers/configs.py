@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import typing
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,8 +57,10 @@ __all__ = [
     "TransferConfig",
     "config_help",
     "flat_config",
+    "grouped_config",
     "hydra_main",
     "register_configs",
+    "resume_config",
     "to_dict",
 ]
 
@@ -126,7 +129,9 @@ class EnvConfig(_Checks):
         "ArmReach", "ArmReach, ArmReach-<N>, a Door-<arm>-v0 id or a gymnasium id (HalfCheetah-v5)"
     )
     num_joints: int = option(10, "ArmReach joints when name=ArmReach")
-    kwargs: dict[str, Any] = option({}, "extra env constructor arguments (env.kwargs.<key>=...)")
+    kwargs: dict[str, Any] = option(
+        {}, "extra env constructor arguments (+env.kwargs.<key>=value adds one)"
+    )
     expert_path: str | None = option(
         None, "expert policy (save_policy files, or a folder holding one) for non-ArmReach envs"
     )
@@ -136,6 +141,11 @@ class EnvConfig(_Checks):
         if not self.name:
             raise ValueError("env.name must be set (e.g. env=HalfCheetah-v5 or env.name=Hopper-v5)")
         self.positive("num_joints", "max_episode_steps")
+        if self.name.startswith("ArmReach") and self.expert_path:
+            raise ValueError(
+                f"env.expert_path={self.expert_path!r} is not used on {self.name}: its expert "
+                "is the built-in inverse-kinematics one; leave env.expert_path unset"
+            )
 
 
 @dataclass
@@ -305,7 +315,10 @@ class RunConfig(_Checks):
     _group = "run"
     dir: str = option("runs", "parent folder of run folders")
     name: str | None = option(None, "run folder name (default <env>__<algo>__<seed>__<time>)")
-    resume: bool = option(False, "continue <run.dir>/<run.name> from its checkpoint.pt")
+    resume: bool = option(
+        False, "continue <run.dir>/<run.name> from its checkpoint.pt, with its saved options"
+    )
+    overwrite: bool = option(False, "delete an existing run of the same name and start over")
     save_replay: bool = option(
         True, "write the replay buffer (<run>/replay) with each checkpoint, restored on resume"
     )
@@ -406,7 +419,8 @@ class ExpertEvalConfig(_Checks):
 class ExpertRunConfig(_Checks):
     _group = "run"
     out_dir: str | None = option(None, "output folder (default experts/<env folder>)")
-    resume: bool = option(False, "continue out_dir from its checkpoint.pt")
+    resume: bool = option(False, "continue out_dir from its checkpoint.pt, with its saved options")
+    overwrite: bool = option(False, "delete an existing run in out_dir and start over")
     save_replay: bool = option(
         True, "write the replay buffer (<out_dir>/replay) with each checkpoint, for an exact resume"
     )
@@ -496,24 +510,35 @@ def _fields(cls: type) -> list[dataclasses.Field]:
     return [f for f in dataclasses.fields(cls) if not f.name.startswith("_")]
 
 
-def config_help(cls: type, doc: str | None = None) -> str:
-    """The ``--help`` text: ``doc``, then every option as ``group.key=default  help``."""
+def config_help(cls: type, doc: str | None = None, values: dict | None = None) -> str:
+    """The ``--help`` text: ``doc``, then every option as ``group.key=value  help``.
+
+    ``values`` (a composed config as a nested dict) gives the values shown; by default
+    they are ``cls``'s field defaults.
+    """
     hints = typing.get_type_hints(cls)
     lines = [(doc or "").rstrip(), "", "Options (key=value; groups as group.key=value):"]
+    values = values or {}
     for f in _fields(cls):  # defaults read from the fields: no __post_init__ (source_run="")
         default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+        given = values.get(f.name)
         if dataclasses.is_dataclass(hints[f.name]):
             lines.append(f"  {f.name}:  {f.metadata.get('help', '')}")
+            shown = given if isinstance(given, dict) else {}
             for sub in _fields(hints[f.name]):
-                value = getattr(default, sub.name)
+                value = shown.get(sub.name, getattr(default, sub.name))
                 lines.append(f"    {f.name}.{sub.name}={value!r}  {sub.metadata.get('help', '')}")
         else:
-            lines.append(f"  {f.name}={default!r}  {f.metadata.get('help', '')}")
+            value = given if f.name in values else default
+            lines.append(f"  {f.name}={value!r}  {f.metadata.get('help', '')}")
     lines += [
         "",
-        "Presets: env=<name> (examples/configs/env/). Seed sweeps: --multirun seed=0,1,2.",
-        "Print the composed config: --cfg job.",
+        "Presets: env=<name> (examples/configs/env/). Print the composed config: --cfg job.",
     ]
+    if "run" in {f.name for f in _fields(cls)} and "name" in {
+        f.name for f in _fields(hints["run"])
+    }:
+        lines.append("Seed sweeps: --multirun seed=0,1,2 (one run folder per seed).")
     return "\n".join(lines) + "\n"
 
 
@@ -560,7 +585,24 @@ def hydra_main(name: str, cls: type, main: Any, doc: str | None, config_dir: str
     def cli(cfg: Any) -> Any:
         return main(OmegaConf.to_object(cfg))
 
-    return cli
+    def run() -> Any:
+        import sys
+
+        if any(a in ("-h", "--help") for a in sys.argv[1:]):
+            # The values of the composed config (preset and overrides applied), not the
+            # schema's field defaults.
+            from hydra import compose, initialize_config_dir
+
+            overrides = [a for a in sys.argv[1:] if not a.startswith("-")]
+            with initialize_config_dir(config_dir=config_dir, version_base=None):
+                composed = compose(config_name=name, overrides=overrides)
+            values = dict(OmegaConf.to_container(composed))  # type: ignore[arg-type]
+            values.pop("hydra", None)
+            print(config_help(cls, doc, values), end="")
+            raise SystemExit(0)
+        return cli()
+
+    return run
 
 
 #: Grouped option -> the flat name the example scripts used before their configs were
@@ -612,3 +654,104 @@ def flat_config(config: dict) -> dict:
     if isinstance(out.get("env_kwargs"), str):
         out["env_kwargs"] = json.loads(out["env_kwargs"] or "{}")
     return out
+
+
+def _leaves(tree: dict, prefix: str = "") -> dict[str, Any]:
+    """``{"group.key": value}`` for every option of a nested config dict (dict options whole)."""
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and not name.endswith("kwargs"):
+            out.update(_leaves(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def grouped_config(saved: dict, cls: type) -> dict:
+    """A ``config.json`` as ``cls``'s nested dict; flat files of older runs are regrouped.
+
+    Flat names map back through :data:`FLAT_NAMES` (``env`` -> ``env.name``,
+    ``cvae_iterations`` -> ``cvae.iterations``...) or the field's own name; flat keys that
+    no field takes are dropped.
+
+    Examples:
+        >>> grouped = grouped_config({"env": "Door-Panda-v0", "env_kwargs": "{}", "cells": [64]},
+        ...                          ExpertConfig)
+        >>> grouped["env"]["name"], grouped["sac"]["cells"]
+        ('Door-Panda-v0', [64])
+    """
+    import json
+
+    if isinstance(saved.get("env"), dict):
+        return saved
+    hints = typing.get_type_hints(cls)
+    out: dict[str, Any] = {}
+    for f in _fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            group_out = {}
+            for sub in _fields(hints[f.name]):
+                flat = FLAT_NAMES.get((f.name, sub.name), sub.name)
+                if flat in saved:
+                    group_out[sub.name] = saved[flat]
+            out[f.name] = group_out
+        elif f.name in saved:
+            out[f.name] = saved[f.name]
+    kwargs = out.get("env", {}).get("kwargs")
+    if isinstance(kwargs, str):
+        out["env"]["kwargs"] = json.loads(kwargs or "{}")
+    return out
+
+
+def resume_config(cls: type, saved: dict, current: Any, *, safe: Collection[str]) -> Any:
+    """The config a resumed run continues with: its saved config, plus the safe changes.
+
+    For every option: an option in ``safe`` (``"collector.total_frames"``, ...) takes its
+    current value; an option whose current value is the schema's default takes the
+    saved value (it was not given on the command line: the run keeps its own); any other
+    difference from the saved value is refused, by name, with both values. Options the
+    saved file lacks keep their current value.
+
+    Raises:
+        ValueError: listing every refused option and the options that may change.
+
+    Examples:
+        >>> saved = to_dict(LapalSACConfig(seed=3, collector=CollectorConfig(total_frames=9000)))
+        >>> cfg = resume_config(LapalSACConfig, saved,
+        ...                     LapalSACConfig(collector=CollectorConfig(total_frames=20000)),
+        ...                     safe={"collector.total_frames"})
+        >>> cfg.seed, cfg.collector.total_frames
+        (3, 20000)
+        >>> resume_config(LapalSACConfig, saved, LapalSACConfig(seed=1), safe=())
+        Traceback (most recent call last):
+        ...
+        ValueError: run.resume=true continues the run with its saved config; refused: seed (the run has 3, now 1). Options that may change on resume: none
+    """
+    from omegaconf import OmegaConf
+
+    then = _leaves(grouped_config(saved, cls))
+    now = _leaves(to_dict(current))
+    default = _leaves(OmegaConf.to_container(OmegaConf.structured(cls)))  # type: ignore[arg-type]
+    merged, refused = {}, []
+    for key, value in now.items():
+        if key in safe or key not in then or value == then[key]:
+            merged[key] = value
+        elif value == default.get(key):
+            merged[key] = then[key]  # not given now: the run's own value
+        else:
+            refused.append(f"{key} (the run has {then[key]!r}, now {value!r})")
+    if refused:
+        raise ValueError(
+            "run.resume=true continues the run with its saved config; refused: "
+            + "; ".join(refused)
+            + ". Options that may change on resume: "
+            + (", ".join(sorted(safe)) or "none")
+        )
+    tree: dict[str, Any] = {}
+    for key, value in merged.items():
+        *groups, leaf = key.split(".")
+        node = tree
+        for g in groups:
+            node = node.setdefault(g, {})
+        node[leaf] = value
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cls), tree))

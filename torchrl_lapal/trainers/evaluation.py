@@ -190,7 +190,9 @@ class EvalCurve:
             f"{cell(self.random_return)},{cell(w, '.1f')},{cell(p)}"
             for (f, m, s), w, p in zip(self.rows, self.walls, self.success, strict=True)
         ]
-        self.path.write_text("\n".join(lines) + "\n")
+        tmp = self.path.with_suffix(".csv.tmp")  # replaced whole: a kill never empties it
+        tmp.write_text("\n".join(lines) + "\n")
+        tmp.replace(self.path)
 
     def restore(self, up_to_frames: int) -> None:
         """Reloads this curve's rows (wall times, success rates) up to ``up_to_frames`` from its CSV."""

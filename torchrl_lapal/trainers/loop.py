@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
+
+from torchrl_lapal.data.finite import check_finite
+
+#: What :class:`OffPolicyLoop` checks in every collected batch before storing it.
+COLLECTED_KEYS: tuple = (("next", "observation"), ("next", "reward"), "observation")
 
 __all__ = ["OffPolicyLoop", "make_collector"]
 
@@ -79,6 +84,11 @@ class OffPolicyLoop:
         max_wall_s, run_seconds: stop (after an evaluation) once ``run_seconds()``
             reaches ``max_wall_s``.
         progress, desc: the progress bar.
+        finite_keys: entries of every collected batch checked for NaN, inf and absurd
+            magnitudes before it is stored (``None``: no check); the losses of the last
+            update of each batch are checked too. A bad value stops the loop with a
+            :class:`~torchrl_lapal.data.NonFiniteError` naming the key, the sub-env and
+            step, and the frame count, before any evaluation or checkpoint sees it.
     """
 
     def __init__(
@@ -100,6 +110,7 @@ class OffPolicyLoop:
         run_seconds: Callable[[], float] | None = None,
         progress: bool = True,
         desc: str = "",
+        finite_keys: Sequence | None = COLLECTED_KEYS,
     ) -> None:
         if utd <= 0:
             raise ValueError(f"utd must be > 0, got {utd}")
@@ -125,6 +136,7 @@ class OffPolicyLoop:
         self.run_seconds = run_seconds
         self.progress = progress
         self.desc = desc
+        self.finite_keys = finite_keys
         self.losses: TensorDictBase | None = None
         self.stopped_by_time = False
         self.stopped_early = False
@@ -159,14 +171,26 @@ class OffPolicyLoop:
         try:
             collector = self.collector if self.collector is not None else ()
             for data in collector:
+                if self.finite_keys is not None:
+                    check_finite(
+                        data,
+                        self.finite_keys,
+                        where=f"the env data collected after {self.frames} env frames "
+                        "(batch index: sub-env, step)",
+                    )
                 self.store(data)
                 self.frames += data.numel()
                 self.bar.update(data.numel())
                 if self.frames >= self.learning_starts:
                     credit += self.utd * data.numel()
+                updated = credit >= 1
                 while credit >= 1:
                     self.losses = self.update(self.frames)
                     credit -= 1
+                if updated and self.finite_keys is not None and self.losses is not None:
+                    check_finite(
+                        self.losses, where=f"the losses of the update at {self.frames} env frames"
+                    )
                 collector.update_policy_weights_()  # type: ignore[union-attr]
                 out_of_time = (
                     self.max_wall_s is not None
