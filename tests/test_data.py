@@ -147,7 +147,7 @@ def test_files_are_raw_tensors_and_json_only(saved):
 
 
 def test_replay_buffer_round_trip_and_stale_copies(tmp_path):
-    """save/load_replay_buffer keep contents and cursor; a copy of another checkpoint is refused."""
+    """save/load_replay_buffer keep contents and cursor; a newer copy is refused, an older one kept."""
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
     from torchrl_lapal.data import load_replay_buffer, restore_replay, save_replay_buffer
@@ -166,14 +166,18 @@ def test_replay_buffer_round_trip_and_stale_copies(tmp_path):
     assert back.writer.state_dict() == rb.writer.state_dict()  # next write overwrites the oldest
     with pytest.raises(ValueError, match="empty buffer"):
         load_replay_buffer(back, tmp_path / "replay")
-    with pytest.raises(ValueError, match="checkpoint at 13 env frames, not of the one at 20"):
-        load_replay_buffer(buffer(), tmp_path / "replay", frames=20)
+    with pytest.raises(ValueError, match="checkpoint at 13 env frames, newer than the one at 5"):
+        load_replay_buffer(buffer(), tmp_path / "replay", frames=5)
+    older = buffer()  # the copy of the checkpoint before: its last save was interrupted
+    with pytest.warns(UserWarning, match="save at 20 was interrupted"):
+        assert load_replay_buffer(older, tmp_path / "replay", frames=20) == 10
+    assert torch.equal(older[:10]["x"], rb[:10]["x"])
     with pytest.raises(ValueError, match="capacity 10"):
         load_replay_buffer(
             TensorDictReplayBuffer(storage=LazyTensorStorage(20)), tmp_path / "replay"
         )
     with pytest.warns(UserWarning, match="not restored"):
-        assert restore_replay(buffer(), tmp_path / "replay", frames=20) == 0
+        assert restore_replay(buffer(), tmp_path / "replay", frames=5) == 0
     assert restore_replay(buffer(), tmp_path / "missing", frames=20) == 0
 
 
@@ -249,8 +253,9 @@ def test_replay_buffer_saves_only_new_transitions_across_wraps(tmp_path):
 
 def test_replay_buffer_survives_refills_and_crash_leftovers(tmp_path):
     """An emptied and refilled buffer gets a snapshot (not a segment on the old base);
-    leftovers of a crash (``.old`` beside or instead of the folder) are handled; a folder
-    that cannot be read back leaves the buffer empty and is reported."""
+    leftovers of a crash (``.old`` beside or instead of the folder) are handled; a segment
+    that cannot be read keeps what was saved before it; an unreadable snapshot leaves the
+    buffer empty and is reported."""
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
     from torchrl_lapal.data import load_replay_buffer, restore_replay, save_replay_buffer
@@ -283,12 +288,21 @@ def test_replay_buffer_survives_refills_and_crash_leftovers(tmp_path):
     back = buffer()
     assert restore_replay(back, folder, frames=0) == 3 and back[:3]["x"].tolist() == [0, 1, 2]
 
-    # a listed segment that is missing: reported, and nothing half-loaded stays behind
+    # a damaged segment (same size, other bytes) and a missing one: the snapshot and the
+    # sound segments before them are kept, with a warning naming the bad one
     rb = filled(range(4))
     save_replay_buffer(rb, folder)
-    rb.extend(TensorDict({"x": torch.tensor([9.0])}, [1]))
-    assert save_replay_buffer(rb, folder)["kind"] == "segment"
-    shutil.rmtree(folder / "seg000000")
+    for value in (9.0, 10.0):
+        rb.extend(TensorDict({"x": torch.tensor([value])}, [1]))
+        assert save_replay_buffer(rb, folder)["kind"] == "segment"
+    x_file = next((folder / "seg000001").rglob("x.memmap"))
+    x_file.write_bytes(bytes(len(x_file.read_bytes())))  # zeros instead of 10.0
+    kept = buffer()
+    with pytest.warns(UserWarning, match=r"seg000001 cannot be read .*checksum.*keeps the 5"):
+        assert load_replay_buffer(kept, folder) == 5
+    assert kept[:5]["x"].tolist() == [0, 1, 2, 3, 9]
+    assert save_replay_buffer(kept, folder)["kind"] == "snapshot"  # the folder is made whole
+    shutil.rmtree(folder / "data")  # an unreadable snapshot: nothing to keep, reported
     broken = buffer()
     with pytest.raises(ValueError, match="could not be read back"):
         load_replay_buffer(broken, folder)

@@ -140,6 +140,14 @@ def test_a_restored_replay_segment_with_nan_stops_the_resume(tmp_path):
     rows = TD.load_memmap(segment).to_tensordict()
     rows["observation"][3, 1] = float("nan")
     rows.memmap(segment, num_threads=0, existsok=True)
+    # saved that way (its checksum agrees): only the value check can catch it
+    import json
+
+    from torchrl_lapal.data.replay_io import _tensors_digest
+
+    meta = json.loads((tmp_path / "replay" / "meta.json").read_text())
+    meta["segments"][-1]["sha256"] = _tensors_digest(TD.load_memmap(segment))
+    (tmp_path / "replay" / "meta.json").write_text(json.dumps(meta))
     fresh = TensorDictReplayBuffer(storage=LazyTensorStorage(32))
     with pytest.raises(NonFiniteError, match=r"'observation' at batch index \(3,\) holds nan"):
         restore_replay(fresh, tmp_path / "replay", frames=16)
@@ -203,3 +211,179 @@ def test_an_unused_expert_path_is_refused():
 
     with pytest.raises(ValueError, match=r"env\.expert_path='x' is not used on ArmReach"):
         EnvConfig(name="ArmReach", expert_path="x")
+
+
+# ---- kills at chosen points, then resume ------------------------------------------------------
+
+
+def test_a_kill_during_a_checkpoint_write_keeps_the_previous_checkpoint(tmp_path, monkeypatch):
+    from torchrl_lapal.data import load_checkpoint, save_checkpoint
+
+    save_checkpoint(tmp_path / "checkpoint.pt", {"frames": 64, "w": torch.ones(3)})
+
+    def killed(state, f, *args, **kwargs):  # half a file, then the process dies
+        with open(f, "wb") as out:
+            out.write(b"PK\x03\x04 partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(torch, "save", killed)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(tmp_path / "checkpoint.pt", {"frames": 128, "w": torch.zeros(3)})
+    monkeypatch.undo()
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["frames"] == 64
+
+
+def test_a_truncated_checkpoint_is_named_with_what_to_do(tmp_path):
+    from torchrl_lapal.data import CheckpointError, load_checkpoint, save_checkpoint
+
+    path = tmp_path / "checkpoint.pt"
+    save_checkpoint(path, {"frames": 64, "w": torch.ones(1000)})
+    path.write_bytes(path.read_bytes()[:300])
+    with pytest.raises(CheckpointError, match=r"checkpoint\.pt cannot be read .*run\.overwrite"):
+        load_checkpoint(path)
+
+
+def test_a_full_disk_says_so_and_keeps_the_previous_checkpoint(tmp_path, monkeypatch):
+    import errno
+
+    from torchrl_lapal.data import CheckpointError, load_checkpoint, save_checkpoint
+
+    save_checkpoint(tmp_path / "checkpoint.pt", {"frames": 64})
+
+    def full(*args, **kwargs):
+        raise RuntimeError("[enforce fail at inline_container.cc:626] . unexpected pos 123")
+
+    monkeypatch.setattr(torch, "save", full)
+    with pytest.raises(CheckpointError, match="disk full: could not write"):
+        save_checkpoint(tmp_path / "checkpoint.pt", {"frames": 128})
+    monkeypatch.setattr(
+        torch,
+        "save",
+        lambda *a, **k: (_ for _ in ()).throw(OSError(errno.ENOSPC, "No space left on device")),
+    )
+    with pytest.raises(CheckpointError, match="disk full"):
+        save_checkpoint(tmp_path / "checkpoint.pt", {"frames": 128})
+    monkeypatch.undo()
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["frames"] == 64
+    assert not (tmp_path / "checkpoint.tmp").exists()
+
+
+def test_a_kill_during_a_curve_write_keeps_the_curve(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from torchrl_lapal.trainers import EvalCurve
+
+    curve = EvalCurve(tmp_path / "eval.csv", expert_return=1.0, random_return=0.0)
+    curve.add(0, 0.1, 0.0)
+    before = (tmp_path / "eval.csv").read_text()
+
+    def killed(self, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "replace", killed)  # dies after the temporary file is written
+    with pytest.raises(KeyboardInterrupt):
+        curve.add(64, 0.5, 0.0)
+    monkeypatch.undo()
+    assert (tmp_path / "eval.csv").read_text() == before
+
+
+def test_a_kill_during_a_replay_segment_write_keeps_the_saved_segments(tmp_path, monkeypatch):
+    from tensordict import TensorDictBase
+
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(64))
+    rb.extend(TensorDict({"x": torch.arange(8.0)}, [8]))
+    save_replay_buffer(rb, tmp_path / "replay", frames=8)
+    rb.extend(TensorDict({"x": torch.arange(8.0, 12.0)}, [4]))
+    save_replay_buffer(rb, tmp_path / "replay", frames=12)
+    rb.extend(TensorDict({"x": torch.arange(12.0, 16.0)}, [4]))
+    memmap = TensorDictBase.memmap
+
+    def killed(self, prefix=None, **kwargs):  # part of the segment's files, then death
+        memmap(self[:1], prefix, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(TensorDictBase, "memmap", killed)
+    with pytest.raises(KeyboardInterrupt):
+        save_replay_buffer(rb, tmp_path / "replay", frames=16)
+    monkeypatch.undo()
+    back = TensorDictReplayBuffer(storage=LazyTensorStorage(64))
+    # the checkpoint at 16 frames was written before the replay copy: the copy of 12 loads
+    with pytest.warns(UserWarning, match="save at 16 was interrupted"):
+        assert restore_replay(back, tmp_path / "replay", frames=16) == 12
+    assert back[:12]["x"].tolist() == list(range(12))
+
+
+def test_a_kill_during_demo_creation_leaves_no_half_demonstrations(
+    tmp_path, arm_demos, monkeypatch
+):
+    from tensordict import TensorDictBase
+
+    from torchrl_lapal.data import load_or_collect_demonstrations
+
+    memmap = TensorDictBase.memmap
+
+    def killed(self, prefix=None, **kwargs):
+        memmap(self[:3], prefix, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(TensorDictBase, "memmap", killed)
+    with pytest.raises(KeyboardInterrupt):
+        save_demonstrations(arm_demos, tmp_path / "demos")
+    monkeypatch.undo()
+    assert not (tmp_path / "demos" / "demonstrations.json").exists()
+    env = ArmReachEnv(10, batch_size=[4], seed=0)
+    expert = TensorDictModule(
+        ArmReachExpert(env.link_lengths, noise_std=0.0), ["observation"], ["action"]
+    )
+    demos, loaded = load_or_collect_demonstrations(tmp_path / "demos", env, expert, 4, max_steps=5)
+    assert not loaded and demos.shape[0] == 4 * 5  # collected anew over the leftovers
+    again, loaded = load_or_collect_demonstrations(tmp_path / "demos", env, expert, 4, max_steps=5)
+    assert loaded and torch.equal(again["action"], demos["action"])
+
+
+@pytest.mark.parametrize("when", ["after_first_checkpoint", "during_cvae_pretraining"])
+def test_a_killed_run_resumes_or_restarts_with_nothing_lost(tmp_path, when):
+    """SIGKILL at a real moment of examples/lapal_sac.py, then the documented way on."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from test_examples import ROOT, TINY
+
+    args = [sys.executable, str(ROOT / "examples" / "lapal_sac.py"), *TINY]
+    args += [f"run.dir={tmp_path}", "run.name=run", "eval.every_frames=128"]
+    run = tmp_path / "run"
+    if when == "during_cvae_pretraining":
+        args += ["cvae.iterations=100000"]  # long enough to be killed inside
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=ROOT)
+    deadline = time.time() + 240
+    ready = (
+        (run / "checkpoint.pt")
+        if when == "after_first_checkpoint"
+        else (run / "demos" / "demonstrations.json")
+    )
+    while not ready.is_file() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    assert ready.is_file(), (
+        proc.stdout.read().decode()[-2000:] if proc.poll() is not None else "timeout"
+    )
+    if when == "during_cvae_pretraining":
+        time.sleep(1.0)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert (run / ".lock").is_file()  # left by the dead process, taken over below
+    if when == "after_first_checkpoint":
+        saved = torch.load(run / "checkpoint.pt", weights_only=True)["frames"]
+        resume = subprocess.run(
+            [*args, "run.resume=true"], capture_output=True, text=True, timeout=600, cwd=ROOT
+        )
+        assert resume.returncode == 0, resume.stderr[-3000:]
+        assert f"resumed at {saved} env frames" in resume.stdout
+    else:  # nothing but the demos was written: the same command simply runs again
+        again = [a for a in args if not a.startswith("cvae.iterations=1000")]
+        resume = subprocess.run(again, capture_output=True, text=True, timeout=600, cwd=ROOT)
+        assert resume.returncode == 0, resume.stderr[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["env_frames"] >= 512 and not (run / ".lock").exists()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -140,7 +141,17 @@ def save_demonstrations(
     path = Path(path)
     _validate(demos, source=str(path))
     path.mkdir(parents=True, exist_ok=True)
-    demos.memmap(path / _DATA, num_threads=0)
+    if (path / _METADATA).exists():
+        raise DemonstrationError(f"{path} already holds demonstrations: choose another folder")
+    # Tensors first, under a temporary name; the metadata (what makes the folder
+    # demonstrations) last: a kill at any point leaves no half-written demonstrations.
+    tmp = path / (_DATA + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    if (path / _DATA).exists():  # tensors of an interrupted save, never listed
+        shutil.rmtree(path / _DATA)
+    demos.memmap(tmp, num_threads=0)
+    tmp.replace(path / _DATA)
     meta = {
         "format_version": FORMAT_VERSION,
         "num_transitions": int(demos.batch_size[0]),
@@ -151,7 +162,9 @@ def save_demonstrations(
         "sha256": {_key_str(k): _digest(demos.get(k)) for k in REQUIRED_KEYS},
         **(metadata or {}),
     }
-    (path / _METADATA).write_text(json.dumps(meta, indent=2))
+    meta_tmp = path / (_METADATA + ".tmp")
+    meta_tmp.write_text(json.dumps(meta, indent=2))
+    meta_tmp.replace(path / _METADATA)
     return path
 
 

@@ -71,6 +71,15 @@ def _row_digest(replay, index: int) -> str:
     return h.hexdigest()
 
 
+def _tensors_digest(rows: TensorDictBase) -> str:
+    """SHA-256 of every entry of ``rows`` (key order), as read back from disk."""
+    h = hashlib.sha256()
+    for key in sorted(rows.keys(True, True), key=str):
+        h.update(str(key).encode())
+        h.update(rows.get(key).detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
 def _newest(replay) -> dict | None:
     """Storage index and digest of the most recently written transition (``None``: empty)."""
     if not len(replay):
@@ -150,9 +159,10 @@ def save_replay_buffer(
         if stale.exists():
             shutil.rmtree(stale)
     if len(rows):
-        replay.storage[rows].memmap(tmp)
+        data = replay.storage[rows]
+        data.memmap(tmp)
         tmp.replace(seg)
-        meta["segments"].append({"dir": name, "rows": len(rows)})
+        meta["segments"].append({"dir": name, "rows": len(rows), "sha256": _tensors_digest(data)})
     meta.update(
         next_segment=index + 1,
         length=len(replay),
@@ -170,8 +180,11 @@ def _save_snapshot(replay, path: Path, frames: int | None, writer: dict) -> dict
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
     n = len(replay)
+    digest = None
     if n:
-        replay.storage[:n].memmap(tmp / _SNAPSHOT)  # raw storage rows, as segments are
+        data = replay.storage[:n]
+        data.memmap(tmp / _SNAPSHOT)  # raw storage rows, as segments are
+        digest = _tensors_digest(data)
     token = uuid.uuid4().hex
     meta = {
         "format": 2,
@@ -180,6 +193,7 @@ def _save_snapshot(replay, path: Path, frames: int | None, writer: dict) -> dict
         "capacity": replay.storage.max_size,
         "writer": writer,  # the writer after the last save (snapshot or segment)
         "snapshot_writer": writer,  # the writer when the snapshot was taken
+        "snapshot_sha256": digest,
         "segments": [],
         "next_segment": 0,
         "frames": frames,
@@ -210,13 +224,20 @@ def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -
 
     The snapshot is written first, then the writer is put back where it stood at the
     snapshot, then each segment is extended in order, so the ring buffer ends with the
-    saved contents and cursor. Reads the first format (a snapshot without segments) too.
+    saved contents and cursor. Every part is checked against the SHA-256 saved with it
+    and for non-finite values. Reads the first format (a snapshot without segments) too.
+
+    What is on disk is kept as far as it is sound: a segment that cannot be read
+    (truncated, damaged, its checksum wrong) ends the load there with a warning naming
+    it, and the buffer holds the snapshot and the segments before it (the transitions
+    of the later saves are lost, nothing else). A copy saved with an earlier checkpoint
+    than ``frames`` (its last save was interrupted) is loaded with a warning.
 
     Raises ``ValueError`` when the buffer is not empty, when its capacity differs from
-    the saved one (the write cursor would then point elsewhere), when ``frames`` is
-    given and differs from the frame count saved with the copy (a buffer left by
-    another checkpoint, e.g. an older session's), or when the folder is incomplete or
-    unreadable; the buffer is then left empty.
+    the saved one (the write cursor would then point elsewhere), when the copy is newer
+    than ``frames`` (it belongs to another run's checkpoint), or when the snapshot or
+    ``meta.json`` is unreadable; :class:`~torchrl_lapal.data.NonFiniteError` for a NaN,
+    inf or huge value. The buffer is then left empty.
     """
     path = Path(path)
     _recover(path)
@@ -226,40 +247,66 @@ def load_replay_buffer(replay, path: str | Path, *, frames: int | None = None) -
     if len(replay):
         raise ValueError(f"load_replay_buffer needs an empty buffer, this one holds {len(replay)}")
     saved_frames = meta.get("frames")  # None: a copy written without it, accepted as is
-    if frames is not None and saved_frames is not None and saved_frames != frames:
+    if frames is not None and saved_frames is not None and saved_frames > frames:
         raise ValueError(
-            f"{path} holds the replay buffer of the checkpoint at {saved_frames} env "
-            f"frames, not of the one at {frames}"
+            f"{path} holds the replay buffer of a checkpoint at {saved_frames} env "
+            f"frames, newer than the one at {frames}: it belongs to another checkpoint"
         )
     if meta["capacity"] != replay.storage.max_size:
         raise ValueError(
             f"{path} was saved from a buffer of capacity {meta['capacity']}, "
-            f"this one holds {replay.storage.max_size}: use the same buffer_size"
+            f"this one holds {replay.storage.max_size}: use the same sac.buffer_size"
         )
 
-    def read(folder: Path) -> TensorDictBase:
+    def read(folder: Path, digest: str | None) -> TensorDictBase:
         piece = load_tensor_folder(folder)
+        if digest is not None and _tensors_digest(piece) != digest:
+            raise ValueError(f"{folder} does not match its checksum (damaged or modified)")
         check_finite(piece, where=f"replay rows in {folder}")
         return piece
 
     try:
         if (path / _SNAPSHOT).exists():
-            replay.extend(read(path / _SNAPSHOT))
+            replay.extend(read(path / _SNAPSHOT, meta.get("snapshot_sha256")))
         replay.writer.load_state_dict(meta.get("snapshot_writer", meta["writer"]))
-        for seg in meta.get("segments", []):
-            replay.extend(read(path / seg["dir"]))
-        if len(replay) != meta["length"]:
-            raise ValueError(f"{len(replay)} rows read, {meta['length']} saved")
     except NonFiniteError:
         replay.empty()  # bad data is never trained on: the run stops (restore_replay)
         raise
     except (OSError, ValueError, KeyError, RuntimeError) as err:
         replay.empty()  # nothing half-loaded is left behind
         raise ValueError(f"{path} could not be read back: {err}") from err
-    replay.writer.load_state_dict(meta["writer"])
-    if meta.get("token"):
-        setattr(replay, _TOKEN, meta["token"])  # the next save appends to this folder
-    return int(meta["length"])
+    complete = True
+    for seg in meta.get("segments", []):
+        try:
+            replay.extend(read(path / seg["dir"], seg.get("sha256")))
+        except NonFiniteError:
+            replay.empty()
+            raise
+        except (OSError, ValueError, KeyError, RuntimeError) as err:
+            warnings.warn(
+                f"{path / seg['dir']} cannot be read ({err}); the replay buffer keeps the "
+                f"{len(replay)} transitions saved before it and loses the later ones",
+                stacklevel=2,
+            )
+            complete = False
+            break
+    if complete:
+        if len(replay) != meta["length"]:
+            replay.empty()
+            raise ValueError(
+                f"{path} could not be read back: {len(replay)} rows read, {meta['length']} saved"
+            )
+        replay.writer.load_state_dict(meta["writer"])
+        if meta.get("token"):
+            setattr(replay, _TOKEN, meta["token"])  # the next save appends to this folder
+    # else: the next save writes a fresh snapshot (the folder no longer matches the buffer)
+    if frames is not None and saved_frames is not None and saved_frames < frames:
+        warnings.warn(
+            f"{path} holds the replay buffer of the checkpoint at {saved_frames} env frames "
+            f"(the save at {frames} was interrupted): the transitions in between are lost",
+            stacklevel=2,
+        )
+    return len(replay)
 
 
 def restore_replay(replay, path: str | Path, frames: int, label: str = "") -> int:
