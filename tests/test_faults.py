@@ -387,3 +387,56 @@ def test_a_killed_run_resumes_or_restarts_with_nothing_lost(tmp_path, when):
         assert resume.returncode == 0, resume.stderr[-3000:]
     summary = json.loads((run / "summary.json").read_text())
     assert summary["env_frames"] >= 512 and not (run / ".lock").exists()
+
+
+def test_a_custom_reward_key_on_an_env_is_declared_and_written():
+    from torchrl.envs.utils import check_env_specs
+
+    from torchrl_lapal import Discriminator, DiscriminatorReward
+
+    env = TransformedEnv(
+        ArmReachEnv(3, batch_size=[4], seed=0),
+        DiscriminatorReward(
+            Discriminator(12, 3, num_cells=(8,)), reward_key=("next", "learned_reward")
+        ),
+    )
+    check_env_specs(env)  # the new key is in the specs, at reset and at every step
+    rollout = env.rollout(5)
+    assert rollout["next", "learned_reward"].shape == rollout["next", "reward"].shape
+    assert (rollout["next", "learned_reward"] <= 0).all()  # log D
+    assert ("next", "env_reward") not in rollout.keys(True)  # the env's reward stayed put
+    default = TransformedEnv(
+        ArmReachEnv(3, batch_size=[4], seed=0),
+        DiscriminatorReward(Discriminator(12, 3, num_cells=(8,))),
+    )
+    check_env_specs(default)
+    assert ("next", "env_reward") in default.rollout(2).keys(True)
+
+
+class _Payload:
+    """Pickling this records a call that would run on unpickling (the attack)."""
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, ("touch PWNED_BY_PICKLE",))
+
+
+def test_malicious_checkpoints_and_policies_are_refused_unrun(tmp_path, monkeypatch):
+    import pickle
+
+    from torchrl.data import Bounded
+
+    from torchrl_lapal.data import CheckpointError, load_checkpoint, load_policy, save_policy
+    from torchrl_lapal.modules.sac import make_sac_actor
+
+    monkeypatch.chdir(tmp_path)
+    torch.save({"frames": 1, "evil": _Payload()}, tmp_path / "checkpoint.pt", pickle_module=pickle)
+    with pytest.raises(CheckpointError, match=r"checkpoint\.pt cannot be read"):
+        load_checkpoint(tmp_path / "checkpoint.pt")
+    actor = make_sac_actor(4, Bounded(-1, 1, shape=(2,)), num_cells=(8,))
+    save_policy(actor, tmp_path / "expert", observation_dim=4, num_cells=(8,))
+    torch.save({"evil": _Payload()}, tmp_path / "expert.pt")
+    with pytest.raises(CheckpointError, match=r"expert\.pt cannot be read as policy weights"):
+        load_policy(tmp_path / "expert")
+    assert not (tmp_path / "PWNED_BY_PICKLE").exists()

@@ -48,8 +48,11 @@ def save_checkpoint(path: str | Path, state: dict) -> None:
     tmp.replace(path)
 
 
-def load_checkpoint(path: str | Path) -> dict:
+def load_checkpoint(path: str | Path, *, what: str = "checkpoint") -> dict:
     """Reads a checkpoint written by :func:`save_checkpoint` with ``weights_only=True``.
+
+    ``what`` names the file's content in errors (the policy and CVAE loaders read their
+    weights through here too).
 
     Raises :class:`CheckpointError` naming the file when it is missing, empty,
     truncated or not a checkpoint (``weights_only`` refuses any pickled object that is
@@ -67,7 +70,7 @@ def load_checkpoint(path: str | Path) -> dict:
     """
     path = Path(path)
     if not path.is_file():
-        raise CheckpointError(f"no checkpoint at {path}")
+        raise CheckpointError(f"no {what} at {path}")
     if path.stat().st_size == 0:
         reason = "empty file"
     else:
@@ -81,7 +84,13 @@ def load_checkpoint(path: str | Path) -> dict:
             ValueError,
         ) as err:
             reason = f"{type(err).__name__}: {str(err).splitlines()[0][:200]}"
+    if what != "checkpoint":
+        raise CheckpointError(
+            f"{path} cannot be read as {what} ({reason}): only plain tensors are read "
+            "(weights_only), and the file is truncated, damaged or holds other objects"
+        )
     raise CheckpointError(
-        f"{path} cannot be read ({reason}): it is truncated, damaged or not a checkpoint. "
-        "Restore a copy, or start the run over (run.overwrite=true)."
+        f"{path} cannot be read ({reason}): it is truncated, damaged or not a checkpoint "
+        "(only plain tensors and containers are read, weights_only). Restore a copy, or "
+        "start the run over (run.overwrite=true)."
     )

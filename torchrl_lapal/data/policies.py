@@ -10,6 +10,7 @@ from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import ProbabilisticActor
 
+from torchrl_lapal.data.checkpoints import load_checkpoint
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.sac import make_sac_actor
 
@@ -67,7 +68,7 @@ def load_policy(path: str | Path) -> ProbabilisticActor:
     actor = make_sac_actor(
         info["observation_dim"], Bounded(low, high, shape=low.shape), num_cells=info["num_cells"]
     )
-    actor.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
+    actor.load_state_dict(load_checkpoint(weights, what="policy weights"))
     return actor
 
 
@@ -136,5 +137,5 @@ def load_cvae(path: str | Path) -> ActionCVAE:
         action_high=torch.tensor(info["action_high"]),
         latent_bound=info["latent_bound"],
     )
-    cvae.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
+    cvae.load_state_dict(load_checkpoint(weights, what="CVAE weights"))
     return cvae.eval()

@@ -219,8 +219,11 @@ class DiscriminatorReward(Transform):
         action_key (NestedKey, optional): action fed to the discriminator (or the
             encoder). Defaults to ``"action"``.
         reward_key (NestedKey, optional): learned reward output. Defaults to ``("next", "reward")``.
-        env_reward_key (NestedKey, optional): where the env's reward is kept.
-            Defaults to ``("next", "env_reward")``.
+            On an env, a key that is not the env's reward (``("next", "learned_reward")``)
+            is declared in the observation spec and written beside the env's reward,
+            which then stays where it is.
+        env_reward_key (NestedKey, optional): where the env's reward is kept when the
+            learned reward replaces it. Defaults to ``("next", "env_reward")``.
         form (str, optional): reward form. Defaults to ``"log_d"`` (``log D``).
 
     Examples:
@@ -279,6 +282,28 @@ class DiscriminatorReward(Transform):
         tensordict = tensordict.copy()
         return self._relabel(tensordict, tensordict, self.reward_key, self.env_reward_key)
 
+    def _replaces_env_reward(self) -> bool:
+        """On an env: whether ``reward_key`` is one of the env's own reward keys."""
+        parent = self.parent
+        return parent is None or _strip_next(self.reward_key) in parent.full_reward_spec.keys(
+            True, True
+        )
+
+    def _env_reward_spec(self) -> TensorSpec:
+        """The spec of the env's (first) reward, whose shape the learned reward takes."""
+        spec = self.parent.full_reward_spec
+        key = (
+            _strip_next(self.reward_key)
+            if self._replaces_env_reward()
+            else self.parent.reward_keys[0]
+        )
+        return spec[key]
+
+    def _declared_key(self) -> NestedKey:
+        """The entry this transform adds to the observation spec: the kept env reward, or the
+        learned reward under its own key."""
+        return _strip_next(self.env_reward_key if self._replaces_env_reward() else self.reward_key)
+
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         return self._relabel(
             tensordict,
@@ -291,19 +316,15 @@ class DiscriminatorReward(Transform):
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
         if self.parent is not None:
-            spec = self.parent.full_reward_spec[_strip_next(self.reward_key)]
-            tensordict_reset.set(_strip_next(self.env_reward_key), spec.zero())
+            tensordict_reset.set(self._declared_key(), self._env_reward_spec().zero())
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
         parent = self.parent
-        reward_spec = (
-            parent.full_reward_spec[_strip_next(self.reward_key)] if parent is not None else None
-        )
+        reward_spec = self._env_reward_spec() if parent is not None else None
         shape = reward_spec.shape if reward_spec is not None else (*observation_spec.shape, 1)
-        observation_spec[_strip_next(self.env_reward_key)] = Unbounded(
-            shape=shape, device=observation_spec.device
-        )
+        key = self._declared_key() if parent is not None else _strip_next(self.env_reward_key)
+        observation_spec[key] = Unbounded(shape=shape, device=observation_spec.device)
         return observation_spec
 
     def __repr__(self) -> str:
