@@ -19,6 +19,8 @@ PUBLIC_MODULES = [
     "torchrl_lapal.modules",
     "torchrl_lapal.objectives",
     "torchrl_lapal.data",
+    "torchrl_lapal.data.minari_io",
+    "torchrl_lapal.trainers.configs",
     "torchrl_lapal.trainers",
     "torchrl_lapal.modules.sac",
     "torchrl_lapal.modules.functional",

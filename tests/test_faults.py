@@ -440,3 +440,35 @@ def test_malicious_checkpoints_and_policies_are_refused_unrun(tmp_path, monkeypa
     with pytest.raises(CheckpointError, match=r"expert\.pt cannot be read as policy weights"):
         load_policy(tmp_path / "expert")
     assert not (tmp_path / "PWNED_BY_PICKLE").exists()
+
+
+# ---- Minari datasets: bring your own demonstrations -----------------------------------------
+
+
+def test_demonstrations_round_trip_through_a_local_minari_dataset(tmp_path, monkeypatch, arm_demos):
+    pytest.importorskip("minari")
+    from torchrl_lapal.data import load_or_collect_demonstrations
+    from torchrl_lapal.data.minari_io import export_minari, import_minari
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    export_minari(arm_demos, "lapal/armreach10-expert-v0", description="ArmReach-10 expert")
+    back = import_minari("lapal/armreach10-expert-v0")
+    for key in ("observation", "action", ("next", "observation"), ("next", "reward"), "episode"):
+        torch.testing.assert_close(back[key], arm_demos[key])
+    assert torch.equal(back["next", "done"], arm_demos["next", "done"])
+    # the run's loader takes it as demos.path=minari:<id>, checked against the env
+    env = ArmReachEnv(10, batch_size=[2], seed=0)
+    demos, loaded = load_or_collect_demonstrations(
+        "minari:lapal/armreach10-expert-v0", env, None, 1, max_steps=5
+    )
+    assert loaded and demos.shape == arm_demos.shape
+    with pytest.raises(DemonstrationError, match="'observation' has dimension 26, expected 12"):
+        load_or_collect_demonstrations(
+            "minari:lapal/armreach10-expert-v0", ArmReachEnv(3), None, 1, max_steps=5
+        )
+    with pytest.raises(DemonstrationError, match="no local Minari dataset 'lapal/other-v0'"):
+        import_minari("lapal/other-v0")
+    bad = arm_demos.clone()
+    bad["action"][4, 1] = float("nan")
+    with pytest.raises(DemonstrationError, match="non-finite"):
+        export_minari(bad, "lapal/bad-v0")

@@ -245,6 +245,9 @@ def load_or_collect_demonstrations(
 ) -> tuple[TensorDict, bool]:
     """The demonstrations of folder ``path``, collected and written there first if absent.
 
+    ``path`` may also be ``"minari:<dataset id>"``: a local Minari dataset, imported with
+    :func:`~torchrl_lapal.data.minari_io.import_minari` and checked the same way.
+
     A folder that exists is loaded and validated (:func:`load_demonstrations`) against
     ``env``'s action width; otherwise ``num_episodes`` episodes of ``policy`` in ``env``
     are collected (:func:`collect_demonstrations`) and saved with ``metadata`` plus their
@@ -254,10 +257,21 @@ def load_or_collect_demonstrations(
     rest of a run is the same whether its demonstrations were cached or collected.
     Returns the demonstrations and whether they were loaded.
     """
-    path = Path(path)
     action_dim = env.action_spec.shape[-1]
+    observation_dim = env.observation_spec["observation"].shape[-1]
+    if str(path).startswith("minari:"):  # a local Minari dataset (data.minari_io)
+        from torchrl_lapal.data.minari_io import import_minari
+
+        demos = import_minari(str(path)[len("minari:") :])
+        for name, want in (("observation", observation_dim), ("action", action_dim)):
+            if demos[name].shape[-1] != want:
+                raise DemonstrationError(
+                    f"{path}: {name!r} has dimension {demos[name].shape[-1]}, expected {want}"
+                )
+        check_action_bounds(demos, env, source=str(path))
+        return demos, True
+    path = Path(path)
     if (path / _METADATA).is_file():
-        observation_dim = env.observation_spec["observation"].shape[-1]
         demos = load_demonstrations(path, observation_dim=observation_dim, action_dim=action_dim)
         check_action_bounds(demos, env, source=str(path))
         return demos, True

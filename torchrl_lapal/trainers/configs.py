@@ -188,7 +188,9 @@ class DemosConfig(_Checks):
     _group = "demos"
     num: int = option(64, "expert episodes")
     path: str | None = option(
-        None, "demonstrations folder, loaded if it exists, else written (default <run>/demos)"
+        None,
+        "demonstrations folder, loaded if it exists, else written (default <run>/demos); "
+        "minari:<dataset id> reads a local Minari dataset",
     )
     noise: float = option(
         0.03, "ArmReach demonstrator's task-space noise (fraction of reach per step)"
