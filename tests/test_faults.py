@@ -472,3 +472,19 @@ def test_demonstrations_round_trip_through_a_local_minari_dataset(tmp_path, monk
     bad["action"][4, 1] = float("nan")
     with pytest.raises(DemonstrationError, match="non-finite"):
         export_minari(bad, "lapal/bad-v0")
+
+
+def test_a_modified_checkpoint_fails_its_checksum(tmp_path):
+    from torchrl_lapal.data import CheckpointError, load_checkpoint, save_checkpoint
+
+    path = tmp_path / "checkpoint.pt"
+    save_checkpoint(path, {"w": torch.zeros(4096)})
+    save_checkpoint(path, {"w": torch.ones(4096)})  # the digest file follows the newest copy
+    assert load_checkpoint(path)["w"].sum() == 4096
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte inside the tensor data
+    path.write_bytes(bytes(data))
+    with pytest.raises(
+        CheckpointError, match=r"does not match its checksum in checkpoint\.pt\.sha256"
+    ):
+        load_checkpoint(path)

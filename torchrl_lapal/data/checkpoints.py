@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import hashlib
+import json
 import pickle
 import shutil
 import zipfile
@@ -24,11 +27,33 @@ def _disk_full(err: BaseException) -> bool:
     return "no space left" in text or "enforce fail" in text or "file write failed" in text
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _digest_file(path: Path) -> Path:
+    return path.with_name(path.name + ".sha256")
+
+
+def _write_digests(path: Path, digests: list[str]) -> None:
+    side = _digest_file(path)
+    tmp = side.with_name(side.name + ".tmp")
+    tmp.write_text(json.dumps({"sha256": digests}))
+    tmp.replace(side)
+
+
 def save_checkpoint(path: str | Path, state: dict) -> None:
     """Writes ``state`` (tensors, numbers, state dicts) atomically: a crash never leaves half a file.
 
     The state goes to ``<path>.tmp`` first and replaces ``path`` only once complete, so
-    the previous checkpoint survives any failure. A full disk raises
+    the previous checkpoint survives any failure. Its SHA-256 goes to
+    ``<path>.sha256`` (listing the previous file's too while the swap is under way, so
+    a kill between the two renames leaves both verifiable), and
+    :func:`load_checkpoint` checks it. A full disk raises
     :class:`CheckpointError` saying so (with the free space left), not torch's
     ``enforce fail`` message.
     """
@@ -45,7 +70,11 @@ def save_checkpoint(path: str | Path, state: dict) -> None:
                 f"disk); the previous checkpoint is kept. Free some space and resume."
             ) from err
         raise
+    new = _sha256(tmp)
+    previous = [_sha256(path)] if path.is_file() else []
+    _write_digests(path, [new, *previous])
     tmp.replace(path)
+    _write_digests(path, [new])
 
 
 def load_checkpoint(path: str | Path, *, what: str = "checkpoint") -> dict:
@@ -71,8 +100,13 @@ def load_checkpoint(path: str | Path, *, what: str = "checkpoint") -> dict:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"no {what} at {path}")
+    digests = None
+    with contextlib.suppress(OSError, ValueError, KeyError, TypeError):  # none: not checked
+        digests = json.loads(_digest_file(path).read_text())["sha256"]
     if path.stat().st_size == 0:
         reason = "empty file"
+    elif digests is not None and _sha256(path) not in digests:
+        reason = f"it does not match its checksum in {_digest_file(path).name}"
     else:
         try:
             return torch.load(path, map_location="cpu", weights_only=True)
