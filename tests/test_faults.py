@@ -488,3 +488,32 @@ def test_a_modified_checkpoint_fails_its_checksum(tmp_path):
         CheckpointError, match=r"does not match its checksum in checkpoint\.pt\.sha256"
     ):
         load_checkpoint(path)
+
+
+def test_a_damaged_curve_is_named_on_resume(tmp_path):
+    from torchrl_lapal.trainers import EvalCurve
+
+    curve = EvalCurve(tmp_path / "eval.csv", expert_return=1.0, random_return=0.0)
+    for frames in (0, 64, 128):
+        curve.add(frames, 0.5, 0.1, wall_s=1.0)
+    lines = (tmp_path / "eval.csv").read_text().splitlines()
+    lines[2] = "64,0.5,garbage"
+    (tmp_path / "eval.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"eval\.csv, line 3: cannot read the row"):
+        EvalCurve(tmp_path / "eval.csv", expert_return=1.0, random_return=0.0).restore(128)
+
+
+def test_a_full_disk_while_saving_the_replay_buffer_says_so(tmp_path, monkeypatch):
+    import errno
+
+    from tensordict import TensorDictBase
+
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(16))
+    rb.extend(TensorDict({"x": torch.arange(4.0)}, [4]))
+
+    def full(self, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(TensorDictBase, "memmap", full)
+    with pytest.raises(OSError, match="disk full: the replay buffer could not be written"):
+        save_replay_buffer(rb, tmp_path / "replay", frames=4)

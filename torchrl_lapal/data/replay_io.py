@@ -21,6 +21,7 @@ segments); a load reads all of it.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import shutil
@@ -144,7 +145,21 @@ def save_replay_buffer(
         >>> rb2[:7]["x"].tolist()
         [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
     """
-    path = Path(path)
+    try:
+        return _save(replay, Path(path), frames, incremental)
+    except OSError as err:
+        if err.errno == errno.ENOSPC:
+            raise OSError(
+                errno.ENOSPC,
+                f"disk full: the replay buffer could not be written to {path} "
+                f"({shutil.disk_usage(Path(path).parent).free / 2**20:.0f} MiB free); the "
+                "copy of the previous checkpoint is kept. Free some space and resume, or "
+                "run with run.save_replay=false",
+            ) from err
+        raise
+
+
+def _save(replay, path: Path, frames: int | None, incremental: bool) -> dict:
     _recover(path)
     meta = _read_meta(path) if path.exists() else None
     rows = _new_rows(replay, meta) if incremental else None

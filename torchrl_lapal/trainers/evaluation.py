@@ -195,14 +195,32 @@ class EvalCurve:
         tmp.replace(self.path)
 
     def restore(self, up_to_frames: int) -> None:
-        """Reloads this curve's rows (wall times, success rates) up to ``up_to_frames`` from its CSV."""
+        """Reloads this curve's rows (wall times, success rates) up to ``up_to_frames`` from its CSV.
+
+        Raises ``ValueError`` naming the file and line when a row cannot be read (a
+        damaged file: a resume would otherwise restart or garble the curve).
+        """
+        rows, walls, success = [], [], []
         with open(self.path, newline="") as f:
-            kept = [r for r in csv.DictReader(f) if int(r["env_frames"]) <= up_to_frames]
-        self.rows = [
-            (int(r["env_frames"]), float(r["return_mean"]), float(r["return_std"])) for r in kept
-        ]
-        self.walls = [float(r["wall_s"]) if r.get("wall_s") else None for r in kept]
-        self.success = [float(r["success_rate"]) if r.get("success_rate") else None for r in kept]
+            reader = csv.DictReader(f)
+            if reader.fieldnames is None or "env_frames" not in reader.fieldnames:
+                raise ValueError(f"{self.path} has no eval.csv header: the file is damaged")
+            for r in reader:
+                try:
+                    frames = int(r["env_frames"])
+                    row = (frames, float(r["return_mean"]), float(r["return_std"]))
+                    wall = float(r["wall_s"]) if r.get("wall_s") else None
+                    rate = float(r["success_rate"]) if r.get("success_rate") else None
+                except (TypeError, ValueError, KeyError) as err:
+                    raise ValueError(
+                        f"{self.path}, line {reader.line_num}: cannot read the row ({err}); "
+                        "the file is damaged: restore it or start the run over"
+                    ) from err
+                if frames <= up_to_frames:
+                    rows.append(row)
+                    walls.append(wall)
+                    success.append(rate)
+        self.rows, self.walls, self.success = rows, walls, success
 
     @staticmethod
     def read(path: str | Path) -> list[tuple[int, float, float]]:
