@@ -42,6 +42,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import torch
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -260,24 +261,40 @@ def train(cfg: ExpertConfig, out: Path, t_start: float) -> dict:
         )
         return met
 
-    loop = OffPolicyLoop(
-        collector,
-        lambda data: replay.extend(data.reshape(-1).select(*TRANSITION_KEYS)),
-        step,
-        on_evaluate,
-        frames=frames,
-        total_frames=cfg.collector.total_frames,
-        init_random_frames=cfg.collector.init_random_frames,
-        resumed=ckpt is not None,
-        restored_rows=restored,
-        utd=sac.utd,
-        eval_every_frames=ev.every_frames,
-        max_wall_s=cfg.collector.max_wall_s,
-        run_seconds=lambda: wall_before + time.time() - t_start,
-        progress=cfg.run.progress,
-        desc=env_name,
-    ).run()
-    frames, reached = loop.frames, loop.stopped_early
+    # A run killed after its targets were met (before its final evaluation) only finishes.
+    kept = json.loads((out / "best.json").read_text()) if (out / "best.json").is_file() else {}
+    already_met = (
+        ckpt is not None
+        and kept.get("episodes") == ev.final_episodes
+        and target_met(SimpleNamespace(mean=kept["return_mean"], success_rate=kept["success_rate"]))
+    )
+    if already_met:
+        print(
+            f"[{env_name}] the policy kept at {kept['frames']} frames met the targets over "
+            f"{ev.final_episodes} episodes: finishing without more training",
+            flush=True,
+        )
+        collector.shutdown()
+        frames, reached, stopped_by_time = ckpt["frames"], True, False
+    else:
+        loop = OffPolicyLoop(
+            collector,
+            lambda data: replay.extend(data.reshape(-1).select(*TRANSITION_KEYS)),
+            step,
+            on_evaluate,
+            frames=frames,
+            total_frames=cfg.collector.total_frames,
+            init_random_frames=cfg.collector.init_random_frames,
+            resumed=ckpt is not None,
+            restored_rows=restored,
+            utd=sac.utd,
+            eval_every_frames=ev.every_frames,
+            max_wall_s=cfg.collector.max_wall_s,
+            run_seconds=lambda: wall_before + time.time() - t_start,
+            progress=cfg.run.progress,
+            desc=env_name,
+        ).run()
+        frames, reached, stopped_by_time = loop.frames, loop.stopped_early, loop.stopped_by_time
 
     # ---- final: the best policy over final_episodes deterministic episodes -------------------
     if not (out / "best.pt").is_file():
@@ -301,7 +318,7 @@ def train(cfg: ExpertConfig, out: Path, t_start: float) -> dict:
         "episodes": ev.final_episodes,
         "deterministic": True,
         "stopped_at_target": reached,
-        "stopped_by_max_wall_s": loop.stopped_by_time,
+        "stopped_by_max_wall_s": stopped_by_time,
         "command": "python examples/train_expert.py " + " ".join(map(shlex.quote, sys.argv[1:])),
         "machine": f"{torch.get_num_threads()} torch threads, {cfg.device}, "
         f"{cfg.compute.matmul_precision} matmuls",

@@ -108,3 +108,13 @@ def test_train_expert_confirms_the_target_before_stopping(tmp_path):
     meta = json.loads((tmp_path / "expert" / "expert.json").read_text())
     assert meta["stopped_at_target"] and meta["training_frames"] == 400
     assert json.loads((tmp_path / "expert" / "best.json").read_text())["episodes"] == 2
+    # Killed after the targets were met but before the final evaluation: a resume finishes.
+    for name in ("expert.pt", "expert.json"):
+        (tmp_path / "expert" / name).unlink()
+    resumed = _expert_script(
+        tmp_path, "collector.total_frames=800", "eval.target_return=-1e9", "run.resume=true"
+    )
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "met the targets over 2 episodes: finishing without more training" in resumed.stdout
+    again = json.loads((tmp_path / "expert" / "expert.json").read_text())
+    assert again["training_frames"] == 400 and again["stopped_at_target"]
