@@ -135,7 +135,38 @@ def test_the_readme_shows_the_main_commands():
     assert any("--multirun seed=" in c for c in commands)
 
 
+#: README commands whose code path other default tests already run end to end (GAIL, task-aware
+#: with resume, TorchRL's SACLoss, a MuJoCo env): composed by default, run with ``-m slow``.
+COVERED_ELSEWHERE = ("algo=gail", "mode=task_aware", "sac.loss=torchrl", "env=HalfCheetah")
+
+
+def _script_and_overrides(command: str) -> tuple[str, list[str]]:
+    argv = shlex.split(command, comments=True)
+    return Path(argv[1]).stem, [a for a in argv[2:] if not a.startswith("--")]
+
+
 @pytest.mark.parametrize("command", sorted(set(readme_commands())))
+def test_readme_command_composes_into_a_valid_config(command):
+    """Every README command, composed and checked as its script would (no training)."""
+    name, overrides = _script_and_overrides(command)
+    sweep = [
+        o
+        for o in overrides
+        if "," in o.split("=", 1)[-1] and not o.split("=", 1)[-1].startswith("[")
+    ]
+    overrides = [o for o in overrides if o not in sweep]
+    for value in [None] if not sweep else sweep[0].split("=", 1)[1].split(","):
+        extra = [] if value is None else [f"{sweep[0].split('=', 1)[0]}={value}"]
+        assert isinstance(OmegaConf.to_object(_compose(name, overrides + extra)), SCRIPTS[name])
+
+
+def _slow_if_covered(command: str):
+    if any(part in command for part in COVERED_ELSEWHERE):
+        return pytest.param(command, marks=pytest.mark.slow)
+    return command
+
+
+@pytest.mark.parametrize("command", [_slow_if_covered(c) for c in sorted(set(readme_commands()))])
 def test_readme_command_runs(command, tmp_path):
     argv = shlex.split(command, comments=True)
     if any(a.startswith("env=") and ("Cheetah" in a or "Walker" in a) for a in argv):

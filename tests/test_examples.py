@@ -271,7 +271,9 @@ def test_two_processes_cannot_write_one_run(tmp_path):
     finally:
         holder.kill()
         holder.wait()
-    (tmp_path / "run" / ".lock").write_text(str(holder.pid))  # its writer is gone: taken over
-    proc = _run(tmp_path)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert not (tmp_path / "run" / ".lock").exists()  # released at the end
+    # A lock whose writer is gone is taken over (tests/test_faults.py: a SIGKILLed run resumes).
+    from torchrl_lapal.data import RunLock
+
+    lock = RunLock(tmp_path / "run").acquire()
+    assert (tmp_path / "run" / ".lock").read_text() != str(holder.pid)
+    lock.release()

@@ -341,7 +341,10 @@ def test_a_kill_during_demo_creation_leaves_no_half_demonstrations(
     assert loaded and torch.equal(again["action"], demos["action"])
 
 
-@pytest.mark.parametrize("when", ["after_first_checkpoint", "during_cvae_pretraining"])
+@pytest.mark.parametrize(
+    "when",
+    ["after_first_checkpoint", pytest.param("during_cvae_pretraining", marks=pytest.mark.slow)],
+)
 def test_a_killed_run_resumes_or_restarts_with_nothing_lost(tmp_path, when):
     """SIGKILL at a real moment of examples/lapal_sac.py, then the documented way on."""
     import json

@@ -435,9 +435,7 @@ def build_imitation(
         compile_discriminator: the discriminator update's own setting (default: ``compile``).
         cvae_state: a trained CVAE's ``state_dict`` (of ``cvae_cells``, ``latent_dim``):
             used as is instead of pre-training one.
-        The others are ``examples/lapal_sac.py``'s options of the same meaning
-        (:class:`~torchrl_lapal.trainers.configs.LapalSACConfig`: ``disc_lr`` is
-        ``discriminator.lr``, ``cvae_iterations`` is ``cvae.iterations``, and so on).
+        The others are ``examples/lapal_sac.py``'s options (``disc_lr`` is ``discriminator.lr``, ``cvae_iterations`` is ``cvae.iterations``, ...).
 
     Examples:
         >>> from torchrl_lapal.data import collect_demonstrations
