@@ -502,8 +502,12 @@ def test_a_damaged_curve_is_named_on_resume(tmp_path):
     lines = (tmp_path / "eval.csv").read_text().splitlines()
     lines[2] = "64,0.5,garbage"
     (tmp_path / "eval.csv").write_text("\n".join(lines) + "\n")
+    fresh = EvalCurve(tmp_path / "eval.csv", expert_return=1.0, random_return=0.0)
+    with pytest.raises(ValueError, match=r"eval\.csv does not match its checksum"):
+        fresh.restore(128)
+    (tmp_path / "eval.csv.sha256").unlink()  # without its digest file, the row is still named
     with pytest.raises(ValueError, match=r"eval\.csv, line 3: cannot read the row"):
-        EvalCurve(tmp_path / "eval.csv", expert_return=1.0, random_return=0.0).restore(128)
+        fresh.restore(128)
 
 
 def test_a_full_disk_while_saving_the_replay_buffer_says_so(tmp_path, monkeypatch):

@@ -1,6 +1,12 @@
 """What persists on disk (demonstrations, policies, CVAEs, checkpoints, replay buffers) and fast replay sampling."""
 
-from torchrl_lapal.data.checkpoints import CheckpointError, load_checkpoint, save_checkpoint
+from torchrl_lapal.data.checkpoints import (
+    CheckpointError,
+    load_checkpoint,
+    read_verified_text,
+    save_checkpoint,
+    write_verified_text,
+)
 from torchrl_lapal.data.demonstrations import (
     TRANSITION_KEYS,
     DemonstrationError,
@@ -41,10 +47,12 @@ __all__ = [
     "load_policy",
     "load_replay_buffer",
     "load_tensor_folder",
+    "read_verified_text",
     "restore_replay",
     "save_checkpoint",
     "save_cvae",
     "save_demonstrations",
     "save_policy",
     "save_replay_buffer",
+    "write_verified_text",
 ]

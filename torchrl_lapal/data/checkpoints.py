@@ -13,7 +13,13 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["CheckpointError", "load_checkpoint", "save_checkpoint"]
+__all__ = [
+    "CheckpointError",
+    "load_checkpoint",
+    "read_verified_text",
+    "save_checkpoint",
+    "write_verified_text",
+]
 
 
 class CheckpointError(RuntimeError):
@@ -46,6 +52,53 @@ def _write_digests(path: Path, digests: list[str]) -> None:
     tmp.replace(side)
 
 
+def _swap_in(tmp: Path, path: Path) -> None:
+    """Renames ``tmp`` onto ``path`` with the digest file listing both copies during the swap."""
+    new = _sha256(tmp)
+    previous = [_sha256(path)] if path.is_file() else []
+    _write_digests(path, [new, *previous])
+    tmp.replace(path)
+    _write_digests(path, [new])
+
+
+def _verified(path: Path) -> bool:
+    """Whether ``path`` matches its digest file (``True`` when it has none)."""
+    digests = None
+    with contextlib.suppress(OSError, ValueError, KeyError, TypeError):  # none: not checked
+        digests = json.loads(_digest_file(path).read_text())["sha256"]
+    return digests is None or _sha256(path) in digests
+
+
+def write_verified_text(path: str | Path, text: str) -> None:
+    r"""Writes ``text`` to ``path`` atomically, with a SHA-256 digest file beside it.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     write_verified_text(Path(d) / "eval.csv", "a,b\n1,2\n")
+        ...     read_verified_text(Path(d) / "eval.csv")
+        'a,b\n1,2\n'
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    _swap_in(tmp, path)
+
+
+def read_verified_text(path: str | Path) -> str:
+    """The text of ``path``, checked against its digest file (:func:`write_verified_text`).
+
+    Raises ``ValueError`` naming the file when it does not match (modified or damaged).
+    """
+    path = Path(path)
+    if not _verified(path):
+        raise ValueError(
+            f"{path} does not match its checksum in {_digest_file(path).name}: the file was "
+            "modified or damaged; restore it or start the run over"
+        )
+    return path.read_text()
+
+
 def save_checkpoint(path: str | Path, state: dict) -> None:
     """Writes ``state`` (tensors, numbers, state dicts) atomically: a crash never leaves half a file.
 
@@ -70,11 +123,7 @@ def save_checkpoint(path: str | Path, state: dict) -> None:
                 f"disk); the previous checkpoint is kept. Free some space and resume."
             ) from err
         raise
-    new = _sha256(tmp)
-    previous = [_sha256(path)] if path.is_file() else []
-    _write_digests(path, [new, *previous])
-    tmp.replace(path)
-    _write_digests(path, [new])
+    _swap_in(tmp, path)
 
 
 def load_checkpoint(path: str | Path, *, what: str = "checkpoint") -> dict:
@@ -100,12 +149,9 @@ def load_checkpoint(path: str | Path, *, what: str = "checkpoint") -> dict:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"no {what} at {path}")
-    digests = None
-    with contextlib.suppress(OSError, ValueError, KeyError, TypeError):  # none: not checked
-        digests = json.loads(_digest_file(path).read_text())["sha256"]
     if path.stat().st_size == 0:
         reason = "empty file"
-    elif digests is not None and _sha256(path) not in digests:
+    elif not _verified(path):
         reason = f"it does not match its checksum in {_digest_file(path).name}"
     else:
         try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +13,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_lapal.data.checkpoints import read_verified_text, write_verified_text
 from torchrl_lapal.envs.factory import SuccessFn
 
 __all__ = [
@@ -190,9 +192,8 @@ class EvalCurve:
             f"{cell(self.random_return)},{cell(w, '.1f')},{cell(p)}"
             for (f, m, s), w, p in zip(self.rows, self.walls, self.success, strict=True)
         ]
-        tmp = self.path.with_suffix(".csv.tmp")  # replaced whole: a kill never empties it
-        tmp.write_text("\n".join(lines) + "\n")
-        tmp.replace(self.path)
+        # replaced whole, with a digest file: a kill never empties it, a change is detected
+        write_verified_text(self.path, "\n".join(lines) + "\n")
 
     def restore(self, up_to_frames: int) -> None:
         """Reloads this curve's rows (wall times, success rates) up to ``up_to_frames`` from its CSV.
@@ -201,25 +202,25 @@ class EvalCurve:
         damaged file: a resume would otherwise restart or garble the curve).
         """
         rows, walls, success = [], [], []
-        with open(self.path, newline="") as f:
-            reader = csv.DictReader(f)
-            if reader.fieldnames is None or "env_frames" not in reader.fieldnames:
-                raise ValueError(f"{self.path} has no eval.csv header: the file is damaged")
-            for r in reader:
-                try:
-                    frames = int(r["env_frames"])
-                    row = (frames, float(r["return_mean"]), float(r["return_std"]))
-                    wall = float(r["wall_s"]) if r.get("wall_s") else None
-                    rate = float(r["success_rate"]) if r.get("success_rate") else None
-                except (TypeError, ValueError, KeyError) as err:
-                    raise ValueError(
-                        f"{self.path}, line {reader.line_num}: cannot read the row ({err}); "
-                        "the file is damaged: restore it or start the run over"
-                    ) from err
-                if frames <= up_to_frames:
-                    rows.append(row)
-                    walls.append(wall)
-                    success.append(rate)
+        text = read_verified_text(self.path)
+        reader = csv.DictReader(io.StringIO(text, newline=""))
+        if reader.fieldnames is None or "env_frames" not in reader.fieldnames:
+            raise ValueError(f"{self.path} has no eval.csv header: the file is damaged")
+        for r in reader:
+            try:
+                frames = int(r["env_frames"])
+                row = (frames, float(r["return_mean"]), float(r["return_std"]))
+                wall = float(r["wall_s"]) if r.get("wall_s") else None
+                rate = float(r["success_rate"]) if r.get("success_rate") else None
+            except (TypeError, ValueError, KeyError) as err:
+                raise ValueError(
+                    f"{self.path}, line {reader.line_num}: cannot read the row ({err}); "
+                    "the file is damaged: restore it or start the run over"
+                ) from err
+            if frames <= up_to_frames:
+                rows.append(row)
+                walls.append(wall)
+                success.append(rate)
         self.rows, self.walls, self.success = rows, walls, success
 
     @staticmethod
