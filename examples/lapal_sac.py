@@ -51,10 +51,10 @@ from torchrl_lapal.trainers import (
     EvalCurve,
     OffPolicyLoop,
     build_imitation,
+    collector_from_config,
     evaluate_episodes,
     evaluate_policy,
     get_algorithm,
-    make_collector,
     make_expert_policy,
     make_logger,
     random_policy,
@@ -203,10 +203,6 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
     )
 
     # ---- the imitation run: CVAE (LAPAL), SAC, discriminator, replay ------------------
-    # A resumed run draws new episodes: its collection env is seeded past the first run's.
-    collect_base = make_base_env(
-        env_name, num_envs=cfg.collector.num_envs, seed=cfg.seed + start_frames, **env_kw
-    )
     run_parts = build_imitation(
         algorithm,
         demos,
@@ -227,7 +223,6 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         run_parts.adversarial,
         run_parts.sac_step,
     )
-    collect_env = run_parts.wrap_env(collect_base)
     eval_env = run_parts.wrap_env(eval_base)
     frames = start_frames
     if ckpt is not None:
@@ -237,15 +232,18 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         print(f"[{name}] resumed at {frames} env frames, {sac_step.num_updates} SAC updates")
     replay, step = run_parts.replay, run_parts.step
     restored = restore_replay(replay, run / "replay", frames, name) if ckpt is not None else 0
-    collector = make_collector(
-        collect_env,
+    # Local envs or Ray workers (each decoding latents with its own copy of the CVAE);
+    # a resumed run draws new episodes: its collection envs are seeded past the first run's.
+    collector = collector_from_config(
+        cfg.collector,
+        env_name,
         actor,
+        seed=cfg.seed + start_frames,
         frames=frames,
-        total_frames=cfg.collector.total_frames,
-        frames_per_batch=cfg.collector.frames_per_batch,
-        init_random_frames=cfg.collector.init_random_frames,
         resumed=ckpt is not None,
-        device=cfg.device,
+        transform=run_parts.env_transform(),
+        decoder_of=cvae if algorithm.trains_cvae else None,
+        **env_kw,
     )
 
     # ---- training loop: collect, store, update (discriminator schedule + SAC), evaluate ----
@@ -337,6 +335,7 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         "discriminator_compiled": updater.compiled,
         "resumed": ckpt is not None,
         "final_success_rate": curve.success[-1],
+        "collector": collector_label(cfg.collector),
     }
     # The final policy (and latent space) as weights + JSON, for examples/transfer.py.
     meta = {"env": env_name, "env_kwargs": env_kw["env_kwargs"], "algo": label, "frames": frames}
@@ -353,6 +352,14 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
     plot_learning_curve(run / "eval.csv", run / "learning_curve.png", title=name)
     print(json.dumps(summary, indent=2))
     return summary
+
+
+def collector_label(collector) -> str:
+    """``local`` or ``ray: <workers> workers x <num_envs> envs`` for the summary."""
+    if collector.backend == "local":
+        return "local"
+    where = collector.ray_address or "local runtime"
+    return f"ray ({where}): {collector.ray_workers} workers x {collector.num_envs} envs"
 
 
 def log(logger, metrics: dict, step: int) -> None:

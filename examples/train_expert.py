@@ -66,8 +66,8 @@ from torchrl_lapal.trainers import (
     ImitationStep,
     OffPolicyLoop,
     SACUpdater,
+    collector_from_config,
     evaluate_episodes,
-    make_collector,
 )
 from torchrl_lapal.trainers.configs import ExpertConfig, hydra_main, resume_config, to_dict
 from torchrl_lapal.utils import set_matmul_precision
@@ -128,9 +128,8 @@ def train(cfg: ExpertConfig, out: Path, t_start: float) -> dict:
     )
     env_kwargs = dict(cfg.env.kwargs)
     kw = {"device": cfg.device, "env_kwargs": env_kwargs}
-    env = make_base_env(env_name, num_envs=cfg.collector.num_envs, seed=cfg.seed + frames, **kw)
     eval_env = make_base_env(env_name, seed=cfg.seed + 10_000, **kw)
-    obs_dim = env.observation_spec["observation"].shape[-1]
+    obs_dim = eval_env.observation_spec["observation"].shape[-1]
     spec = eval_env.action_spec
     actor = make_sac_actor(obs_dim, spec, num_cells=tuple(sac.cells)).to(cfg.device)
     critic = make_sac_critic(obs_dim, spec.shape[-1], num_cells=tuple(sac.cells)).to(cfg.device)
@@ -173,15 +172,15 @@ def train(cfg: ExpertConfig, out: Path, t_start: float) -> dict:
     )
     step = ImitationStep(sac_step, UniformStorageSampler(replay, sac.batch_size).sample)
     restored = restore_replay(replay, out / "replay", frames, env_name) if ckpt is not None else 0
-    collector = make_collector(
-        env,
+    # Local envs or Ray workers; a resumed run's envs are seeded past the first run's.
+    collector = collector_from_config(
+        cfg.collector,
+        env_name,
         actor,
+        seed=cfg.seed + frames,
         frames=frames,
-        total_frames=cfg.collector.total_frames,
-        frames_per_batch=cfg.collector.frames_per_batch,
-        init_random_frames=cfg.collector.init_random_frames,
         resumed=ckpt is not None,
-        device=cfg.device,
+        **kw,
     )
     updates_at_start = sac_step.num_updates
     success_fn = make_success_fn(env_name)

@@ -18,6 +18,13 @@ collector:
   frames_per_batch: 1000
   init_random_frames: 10000
   max_wall_s: null
+  backend: local
+  ray_workers: 2
+  ray_address: null
+  ray_worker_cpus: 1.0
+  ray_worker_memory_gb: 1.0
+  ray_object_store_gb: 0.25
+  ray_decoder_sync_every: 10
 sac:
   lr: 0.0003
   alpha_init: 1.0

@@ -28,7 +28,7 @@ from torchrl_lapal.trainers.evaluation import (
     random_policy,
 )
 from torchrl_lapal.trainers.loggers import make_logger
-from torchrl_lapal.trainers.loop import OffPolicyLoop, make_collector
+from torchrl_lapal.trainers.loop import OffPolicyLoop, collector_from_config, make_collector
 from torchrl_lapal.trainers.sac import SACUpdater
 from torchrl_lapal.trainers.transfer import (
     TRANSFER_ROWS,
@@ -55,6 +55,7 @@ __all__ = [
     "TransferResult",
     "build_imitation",
     "check_mode",
+    "collector_from_config",
     "evaluate_episodes",
     "evaluate_policy",
     "get_algorithm",

@@ -213,11 +213,47 @@ class CollectorConfig(_Checks):
     max_wall_s: float | None = option(
         None, "stop (evaluate, checkpoint, summarise) once the run has taken this many seconds"
     )
+    backend: str = option(
+        "local", "where envs step: local (this process) or ray (TorchRL's RayCollector workers)"
+    )
+    ray_workers: int = option(2, "ray: remote collectors, each stepping num_envs envs")
+    ray_address: str | None = option(
+        None,
+        "ray: an existing cluster (auto, <head>:6379, ray://<head>:10001); "
+        "none: a local Ray runtime on loopback",
+    )
+    ray_worker_cpus: float = option(1.0, "ray: CPUs each worker reserves")
+    ray_worker_memory_gb: float = option(1.0, "ray: memory each worker reserves (GiB)")
+    ray_object_store_gb: float = option(0.25, "ray: object store of a local runtime (GiB)")
+    ray_decoder_sync_every: int = option(
+        10, "ray, task-aware LAPAL: learner batches between pushes of the decoder to the workers"
+    )
 
     def __post_init__(self) -> None:
         self.positive("total_frames", "num_envs", "frames_per_batch")
         self.non_negative("init_random_frames")
         self.positive("max_wall_s", allow_none=True)
+        self.choice("backend", ("local", "ray"))
+        self.positive(
+            "ray_workers",
+            "ray_worker_cpus",
+            "ray_worker_memory_gb",
+            "ray_object_store_gb",
+            "ray_decoder_sync_every",
+        )
+
+    def ray_options(self):
+        """The ``ray_*`` options as :class:`~torchrl_lapal.trainers.distributed.RayOptions`."""
+        from torchrl_lapal.trainers.distributed import RayOptions
+
+        return RayOptions(
+            workers=self.ray_workers,
+            address=self.ray_address,
+            worker_cpus=self.ray_worker_cpus,
+            worker_memory_gb=self.ray_worker_memory_gb,
+            object_store_gb=self.ray_object_store_gb,
+            decoder_sync_every=self.ray_decoder_sync_every,
+        )
 
 
 @dataclass
@@ -360,6 +396,16 @@ class LapalSACConfig(_Checks):
         self.choice("mode", ("task_agnostic", "task_aware"))
         if self.algo == "lapal" and self.mode == "task_aware" and self.sac.loss != "fast":
             raise ValueError("mode=task_aware needs sac.loss=fast (TaskAwareSACLoss)")
+        check_ray_device(self.collector, self.device)
+
+
+def check_ray_device(collector: CollectorConfig, device: str) -> None:
+    """Ray workers receive the policy pickled: its weights must be on the CPU."""
+    if collector.backend == "ray" and device != "cpu":
+        raise ValueError(
+            f"collector.backend=ray needs device=cpu (got {device!r}): the remote collectors "
+            "receive the learner's policy, and a CUDA policy does not unpickle on CPU workers"
+        )
 
 
 # ---- examples/train_expert.py ------------------------------------------------------------
@@ -441,6 +487,9 @@ class ExpertConfig(_Checks):
     eval: ExpertEvalConfig = group(ExpertEvalConfig, "evaluations and early stopping")
     compute: ComputeConfig = group(ComputeConfig, "compilation, threads, precision")
     run: ExpertRunConfig = group(ExpertRunConfig, "the output folder and resume")
+
+    def __post_init__(self) -> None:
+        check_ray_device(self.collector, self.device)
 
 
 # ---- examples/make_demos.py --------------------------------------------------------------

@@ -7,15 +7,16 @@ from collections.abc import Callable, Sequence
 
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, Transform, TransformedEnv
 from tqdm.auto import tqdm
 
 from torchrl_lapal.data.finite import check_finite
+from torchrl_lapal.envs.factory import make_base_env
 
 #: What :class:`OffPolicyLoop` checks in every collected batch before storing it.
 COLLECTED_KEYS: tuple = (("next", "observation"), ("next", "reward"), "observation")
 
-__all__ = ["OffPolicyLoop", "make_collector"]
+__all__ = ["OffPolicyLoop", "collector_from_config", "make_collector"]
 
 
 def make_collector(
@@ -59,6 +60,73 @@ def make_collector(
         # The actors here need no InitTracker (no recurrent state): keep the env as given.
         auto_register_policy_transforms=False,
     )
+
+
+def collector_from_config(
+    cfg,
+    env_name: str,
+    policy,
+    *,
+    seed: int,
+    frames: int,
+    resumed: bool,
+    transform: Transform | None = None,
+    decoder_of=None,
+    device="cpu",
+    **base_kwargs,
+):
+    """The run's collector as a ``collector`` config group asks: local or on Ray.
+
+    ``collector.backend=local``: :func:`make_collector` on ``num_envs`` envs of
+    :func:`~torchrl_lapal.envs.make_base_env` (behind ``transform``), seeded ``seed``.
+    ``collector.backend=ray``: :func:`~torchrl_lapal.trainers.distributed.make_ray_collector`
+    with ``ray_workers`` workers, each building the same envs from an
+    :class:`~torchrl_lapal.trainers.distributed.EnvFactory` with its own seed (worker 0
+    gets ``seed``); ``decoder_of`` is the CVAE whose decoder trains (task-aware LAPAL).
+    ``base_kwargs`` go to :func:`make_base_env`. ``None`` when no frames are left.
+
+    Examples:
+        >>> from torchrl_lapal.trainers.configs import CollectorConfig
+        >>> c = collector_from_config(CollectorConfig(total_frames=128, num_envs=4), "ArmReach-3",
+        ...                           None, seed=0, frames=0, resumed=False)
+        >>> type(c).__name__, c.env.batch_size
+        ('Collector', torch.Size([4]))
+    """
+    budget = {
+        "frames": frames,
+        "total_frames": cfg.total_frames,
+        "frames_per_batch": cfg.frames_per_batch,
+        "init_random_frames": cfg.init_random_frames,
+        "resumed": resumed,
+    }
+    if cfg.backend == "ray":
+        from torchrl_lapal.trainers.distributed import (
+            EnvFactory,
+            make_ray_collector,
+            worker_seeds,
+        )
+
+        options = cfg.ray_options()
+        factories = [
+            EnvFactory(
+                env_name,
+                num_envs=cfg.num_envs,
+                seed=worker_seed,
+                transform=transform,
+                device=device,
+                **base_kwargs,
+            )
+            for worker_seed in worker_seeds(seed, options.workers)
+        ]
+        return make_ray_collector(
+            factories, policy, **budget, options=options, decoder_of=decoder_of
+        )
+    if frames >= cfg.total_frames:
+        return None
+    env = make_base_env(env_name, num_envs=cfg.num_envs, seed=seed, device=device, **base_kwargs)
+    if transform is not None:
+        env = TransformedEnv(env, transform)
+    return make_collector(env, policy, **budget, device=device)
 
 
 class OffPolicyLoop:

@@ -1,0 +1,310 @@
+"""Collection on Ray (``collector.backend=ray``): env factories, weight pushes, worker errors, whole runs.
+
+The Ray tests need the ``ray`` extra and run a local Ray runtime bound to loopback
+(``start_ray`` checks the node's address; the tests check the listening sockets).
+The weight-sync process group's address is the host name's address, so they are
+skipped where that is not a loopback address: they never contact another one.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from torchrl.envs import Transform
+
+from torchrl_lapal.envs import LatentActionTransform, make_base_env
+from torchrl_lapal.modules import ActionCVAE
+from torchrl_lapal.modules.sac import make_sac_actor
+from torchrl_lapal.trainers.configs import CollectorConfig, LapalSACConfig
+from torchrl_lapal.trainers.distributed import EnvFactory, RayOptions, worker_seeds
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = "ArmReach-3"
+
+
+def _parts(seed=0):
+    """A small CVAE, its transform and a latent actor for ArmReach-3."""
+    torch.manual_seed(seed)
+    base = make_base_env(ENV, num_envs=2, seed=0)
+    spec = base.action_spec[0]
+    obs_dim = base.observation_spec["observation"].shape[-1]
+    cvae = ActionCVAE(
+        obs_dim,
+        spec.shape[-1],
+        latent_dim=2,
+        num_cells=(16,),
+        action_low=spec.space.low,
+        action_high=spec.space.high,
+    ).eval()
+    cvae.requires_grad_(False)
+    transform = LatentActionTransform(cvae)
+    actor = make_sac_actor(obs_dim, transform.transform_action_spec(spec.clone()), num_cells=(16,))
+    return cvae, transform, actor, obs_dim
+
+
+def test_env_factory_pickles_and_decodes_on_its_own_copy():
+    cvae, transform, actor, _ = _parts()
+    factory = pickle.loads(pickle.dumps(EnvFactory(ENV, num_envs=2, seed=4, transform=transform)))
+    env = factory()
+    with torch.no_grad():
+        data = env.rollout(5, actor)
+        expected = cvae.decode(data["observation"], data["action"])
+    assert data["next", "env_action"].shape == (2, 5, 3)
+    torch.testing.assert_close(data["next", "env_action"], expected)
+    # The worker's CVAE is a copy: the learner's can change without touching it.
+    assert env.transform.cvae is not cvae
+
+
+def test_worker_seeds_differ_and_worker_zero_matches_the_local_seed():
+    seeds = worker_seeds(7, 4)
+    assert seeds[0] == 7 and len(set(seeds)) == 4
+    first = [EnvFactory(ENV, num_envs=2, seed=s)().reset()["observation"] for s in seeds[:2]]
+    assert not torch.equal(first[0], first[1])
+
+
+def test_ray_options_are_checked_and_resources_explicit():
+    with pytest.raises(ValueError, match="workers"):
+        RayOptions(workers=0)
+    with pytest.raises(ValueError, match=r"collector\.ray_worker_cpus"):
+        CollectorConfig(ray_worker_cpus=0)
+    with pytest.raises(ValueError, match=r"collector\.backend"):
+        CollectorConfig(backend="spark")
+    with pytest.raises(ValueError, match="device=cpu"):
+        LapalSACConfig(device="cuda", collector=CollectorConfig(backend="ray"))
+    remote = RayOptions(worker_cpus=0.5, worker_memory_gb=0.5).remote_config()
+    assert remote == {"num_cpus": 0.5, "num_gpus": 0, "memory": 2**29}
+    local = RayOptions(workers=3).init_config()
+    assert local["_node_ip_address"] == "127.0.0.1" and local["num_cpus"] == 3
+    assert local["object_store_memory"] == 2**28
+    assert RayOptions(address="10.0.0.1:6379").init_config()["address"] == "10.0.0.1:6379"
+
+
+# ---- with a Ray runtime --------------------------------------------------------------------
+
+try:
+    import ray
+except ImportError:  # the ray extra is not installed
+    ray = None
+
+
+def _loopback_host() -> bool:
+    try:
+        return socket.gethostbyname(socket.gethostname()).startswith("127.")
+    except OSError:
+        return False
+
+
+needs_loopback = pytest.mark.skipif(
+    ray is None or not _loopback_host(),
+    reason="needs the ray extra, and a host name that resolves to loopback (the weight-sync "
+    "process group listens on that address)",
+)
+
+
+@pytest.fixture(scope="module")
+def runtime():
+    """One local runtime for this module (collectors use it as it is and leave it running)."""
+    from torchrl_lapal.trainers.distributed import start_ray
+
+    started = start_ray(RayOptions(workers=2, object_store_gb=0.1))
+    yield
+    if started:
+        ray.shutdown()
+
+
+def _listening_addresses() -> set[str]:
+    """Addresses of this machine's listening TCP sockets opened by Ray's processes."""
+    out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True).stdout
+    addresses = set()
+    for line in out.splitlines():
+        fields = line.split()
+        if len(fields) >= 6 and ("ray" in fields[5] or "gcs_server" in fields[5]):
+            addresses.add(fields[3].rsplit(":", 1)[0].removeprefix("[::ffff:").rstrip("]"))
+    return addresses
+
+
+def _collection(actor, transform, *, workers=2, total_frames=256, decoder_of=None):
+    from torchrl_lapal.trainers.distributed import make_ray_collector
+
+    factories = [
+        EnvFactory(ENV, num_envs=2, seed=s, transform=transform) for s in worker_seeds(0, workers)
+    ]
+    return make_ray_collector(
+        factories,
+        actor,
+        frames=0,
+        total_frames=total_frames,
+        frames_per_batch=32,
+        init_random_frames=0,
+        resumed=False,
+        options=RayOptions(workers=workers),
+        decoder_of=decoder_of,
+    )
+
+
+def _equal(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+@needs_loopback
+def test_ray_binds_to_loopback_only(runtime):
+    assert {node["NodeManagerAddress"] for node in ray.nodes()} == {"127.0.0.1"}
+    addresses = _listening_addresses()
+    if not addresses:
+        pytest.skip("ss shows no Ray sockets here")
+    assert addresses <= {"127.0.0.1", "localhost"}, addresses
+
+
+@needs_loopback
+def test_worker_policy_weights_follow_the_learner_after_a_push(runtime):
+    _, transform, actor, _ = _parts()
+    collection = _collection(actor, transform)
+    try:
+        learner = actor.state_dict()
+        workers = collection.map_fn("policy.state_dict")
+        assert all(_equal(w, learner) for w in workers)  # the push made at construction
+        with torch.no_grad():
+            for p in actor.parameters():
+                p.add_(0.5)
+        workers = collection.map_fn("policy.state_dict")
+        assert not any(_equal(w, actor.state_dict()) for w in workers)  # not pushed yet
+        collection.collector.update_policy_weights_()  # TorchRL's RayWeightSyncScheme
+        workers = collection.map_fn("policy.state_dict")
+        assert all(_equal(w, actor.state_dict()) for w in workers)
+        # Iterating pushes to each worker whose batch the learner has used.
+        frames = sum(batch.numel() for batch in collection)
+        assert frames == 256 and collection.batches == 8
+    finally:
+        collection.shutdown()
+
+
+@needs_loopback
+def test_workers_decode_with_the_learner_decoder_after_a_decoder_push(runtime):
+    cvae, transform, actor, obs_dim = _parts()
+    collection = _collection(actor, transform, decoder_of=cvae)
+    obs, latent = torch.randn(5, obs_dim), torch.rand(5, 2) * 2 - 1
+
+    def decoded_on_workers():
+        return collection.map_fn("env.transform.cvae.decode", list_of_args=[(obs, latent)] * 2)
+
+    try:
+        with torch.no_grad():
+            learner = cvae.decode(obs, latent)
+            assert all(torch.allclose(d, learner) for d in decoded_on_workers())
+            for p in cvae.decoder.parameters():
+                p.mul_(1.5)
+            learner = cvae.decode(obs, latent)
+            assert not any(torch.allclose(d, learner) for d in decoded_on_workers())
+            collection.decoder_sync.push()
+            assert all(torch.allclose(d, learner) for d in decoded_on_workers())
+        # The schedule: every decoder_sync_every (10) batches, between two batches.
+        sum(batch.numel() for batch in collection)
+        assert collection.batches == 8 and collection.decoder_sync.pushes == 2
+    finally:
+        collection.shutdown()
+
+
+class _Failing(EnvFactory):
+    def __call__(self):
+        raise ValueError("the env factory failed on the worker")
+
+
+class _FailAfter(Transform):
+    """Raises in the env step after ``steps`` steps (a crash in the middle of collection)."""
+
+    def __init__(self, steps: int) -> None:
+        super().__init__()
+        self.steps = steps
+
+    def _step(self, tensordict, next_tensordict):
+        self.steps -= 1
+        if self.steps < 0:
+            raise RuntimeError("the worker's env broke at a step")
+        return next_tensordict
+
+
+@needs_loopback
+@pytest.mark.parametrize("where", ["construction", "collection"])
+def test_a_worker_failure_surfaces_with_its_traceback(runtime, where):
+    from ray import cloudpickle  # Ray's own copy pickles what it ships
+
+    from torchrl_lapal.trainers.distributed import RayWorkerError, make_ray_collector
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import tests/
+    try:
+        if where == "construction":
+            factories = [_Failing(ENV, num_envs=2, seed=0)]
+            message = "ValueError: the env factory failed on the worker"
+        else:
+            factories = [EnvFactory(ENV, num_envs=2, seed=0, transform=_FailAfter(40))]
+            message = "RuntimeError: the worker's env broke at a step"
+        with pytest.raises(RayWorkerError, match=message) as info:
+            collection = make_ray_collector(
+                factories,
+                None,
+                frames=0,
+                total_frames=640,
+                frames_per_batch=32,
+                init_random_frames=0,
+                resumed=False,
+                options=RayOptions(workers=1),
+            )
+            try:
+                for _ in collection:
+                    pass
+            finally:
+                collection.shutdown()
+        assert "Traceback (most recent call last)" in str(info.value)
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+
+
+TINY = [
+    "env=ArmReach-4",
+    "demos.num=8",
+    "collector.total_frames=512",
+    "collector.frames_per_batch=64",
+    "collector.num_envs=4",
+    "collector.init_random_frames=128",
+    "sac.utd=0.25",
+    "cvae.iterations=50",
+    "eval.every_frames=256",
+    "eval.episodes=4",
+    "sac.batch_size=32",
+    "sac.actor_cells=[32,32]",
+    "sac.critic_cells=[32,32]",
+    "run.progress=false",
+    "compute.compile=false",
+]
+
+
+@needs_loopback
+@pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
+def test_lapal_sac_with_two_ray_workers_reaches_its_budget(tmp_path, mode):
+    cmd = [
+        sys.executable,
+        str(ROOT / "examples" / "lapal_sac.py"),
+        *TINY,
+        f"mode={mode}",
+        "collector.backend=ray",
+        "collector.ray_workers=2",
+        "collector.ray_worker_memory_gb=0.5",
+        "collector.ray_object_store_gb=0.1",
+        "collector.ray_decoder_sync_every=2",
+        f"run.dir={tmp_path}",
+        "run.name=run",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=500, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["env_frames"] == 512
+    assert summary["collector"] == "ray (local runtime): 2 workers x 4 envs"
+    rows = (tmp_path / "run" / "eval.csv").read_text().strip().splitlines()
+    assert [int(r.split(",")[0]) for r in rows[1:]] == [0, 256, 512]
