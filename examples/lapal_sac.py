@@ -59,7 +59,13 @@ from torchrl_lapal.trainers import (
     make_logger,
     random_policy,
 )
-from torchrl_lapal.trainers.configs import LapalSACConfig, hydra_main, resume_config, to_dict
+from torchrl_lapal.trainers.configs import (
+    HOW_IT_COMPUTES,
+    LapalSACConfig,
+    hydra_main,
+    resume_config,
+    to_dict,
+)
 from torchrl_lapal.utils import set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
 
@@ -101,10 +107,7 @@ RESUME_SAFE = (
     "collector.total_frames",
     "collector.max_wall_s",
     "eval.every_frames",
-    "compute.compile",
-    "compute.compile_mode",
-    "compute.threads",
-    "compute.matmul_precision",
+    *HOW_IT_COMPUTES,
     "logger.backend",
     "logger.wandb_mode",
     "run.dir",

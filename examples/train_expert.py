@@ -69,7 +69,13 @@ from torchrl_lapal.trainers import (
     collector_from_config,
     evaluate_episodes,
 )
-from torchrl_lapal.trainers.configs import ExpertConfig, hydra_main, resume_config, to_dict
+from torchrl_lapal.trainers.configs import (
+    HOW_IT_COMPUTES,
+    ExpertConfig,
+    hydra_main,
+    resume_config,
+    to_dict,
+)
 from torchrl_lapal.utils import set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
 
@@ -88,10 +94,7 @@ RESUME_SAFE = (
     "eval.every_frames",
     "eval.target_return",
     "eval.target_success",
-    "compute.compile",
-    "compute.compile_mode",
-    "compute.threads",
-    "compute.matmul_precision",
+    *HOW_IT_COMPUTES,
     "run.out_dir",
     "run.resume",
     "run.overwrite",

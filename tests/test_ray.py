@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from torchrl.envs import Transform
+from torchrl.envs import Compose, Transform
 
 from torchrl_lapal.envs import LatentActionTransform, make_base_env
 from torchrl_lapal.modules import ActionCVAE
@@ -29,10 +29,10 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = "ArmReach-3"
 
 
-def _parts(seed=0):
-    """A small CVAE, its transform and a latent actor for ArmReach-3."""
+def _parts(seed=0, env=ENV):
+    """A small CVAE, its transform and a latent actor for ``env`` (ArmReach-3)."""
     torch.manual_seed(seed)
-    base = make_base_env(ENV, num_envs=2, seed=0)
+    base = make_base_env(env, num_envs=2, seed=0)
     spec = base.action_spec[0]
     obs_dim = base.observation_spec["observation"].shape[-1]
     cvae = ActionCVAE(
@@ -59,7 +59,18 @@ def test_env_factory_pickles_and_decodes_on_its_own_copy():
     assert data["next", "env_action"].shape == (2, 5, 3)
     torch.testing.assert_close(data["next", "env_action"], expected)
     # The worker's CVAE is a copy: the learner's can change without touching it.
-    assert env.transform.cvae is not cvae
+    assert env.lapal_transform.cvae is not cvae
+
+
+def test_env_factory_finds_the_transform_inside_a_gymnasium_envs_compose():
+    # A base env that is itself a TransformedEnv (gymnasium envs) is unwrapped into one
+    # Compose with the latent transform last; the handle still names it.
+    _, transform, actor, _ = _parts(env="HalfCheetah-v5")
+    env = EnvFactory("HalfCheetah-v5", num_envs=2, seed=0, transform=transform)()
+    assert isinstance(env.transform, Compose) and env.transform[-1] is env.lapal_transform
+    with torch.no_grad():
+        data = env.rollout(3, actor)
+    assert data["next", "env_action"].shape == (2, 3, 6)
 
 
 def test_worker_seeds_differ_and_worker_zero_matches_the_local_seed():
@@ -192,7 +203,9 @@ def test_workers_decode_with_the_learner_decoder_after_a_decoder_push(runtime):
     obs, latent = torch.randn(5, obs_dim), torch.rand(5, 2) * 2 - 1
 
     def decoded_on_workers():
-        return collection.map_fn("env.transform.cvae.decode", list_of_args=[(obs, latent)] * 2)
+        return collection.map_fn(
+            "env.lapal_transform.cvae.decode", list_of_args=[(obs, latent)] * 2
+        )
 
     try:
         with torch.no_grad():

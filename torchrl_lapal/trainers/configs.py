@@ -35,6 +35,7 @@ from typing import Any
 
 __all__ = [
     "FLAT_NAMES",
+    "HOW_IT_COMPUTES",
     "CVAEConfig",
     "CollectorConfig",
     "ComputeConfig",
@@ -397,6 +398,23 @@ class LapalSACConfig(_Checks):
         if self.algo == "lapal" and self.mode == "task_aware" and self.sac.loss != "fast":
             raise ValueError("mode=task_aware needs sac.loss=fast (TaskAwareSACLoss)")
         check_ray_device(self.collector, self.device)
+
+
+#: Options of how a run computes, not of what it learns: a resumed run may change them
+#: (each script's ``RESUME_SAFE`` includes them).
+HOW_IT_COMPUTES = (
+    "collector.backend",
+    "collector.ray_workers",
+    "collector.ray_address",
+    "collector.ray_worker_cpus",
+    "collector.ray_worker_memory_gb",
+    "collector.ray_object_store_gb",
+    "collector.ray_decoder_sync_every",
+    "compute.compile",
+    "compute.compile_mode",
+    "compute.threads",
+    "compute.matmul_precision",
+)
 
 
 def check_ray_device(collector: CollectorConfig, device: str) -> None:

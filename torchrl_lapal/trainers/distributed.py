@@ -42,6 +42,7 @@ __all__ = [
     "make_ray_collector",
     "start_ray",
     "worker_seeds",
+    "worker_tracebacks",
 ]
 
 #: Set (when unset) before a *local* Ray runtime starts, so that the workers it starts
@@ -123,7 +124,8 @@ class EnvFactory:
 
     Picklable (Ray ships it to the worker): it holds the env's name and options, and
     the transform with its weights (for LAPAL, a ``LatentActionTransform`` with the
-    CVAE), never an env.
+    CVAE), never an env. The env's copy of the transform is also its attribute
+    ``lapal_transform``.
 
     Args:
         env_name: as :func:`~torchrl_lapal.envs.make_base_env` takes it.
@@ -164,7 +166,11 @@ class EnvFactory:
             self.env_name, num_envs=self.num_envs, seed=self.seed, **self.base_kwargs
         )
         if self.transform is not None:
-            env = TransformedEnv(env, copy.deepcopy(self.transform))
+            transform = copy.deepcopy(self.transform)
+            env = TransformedEnv(env, transform)
+            # A base env that is a TransformedEnv itself is unwrapped into one Compose, so
+            # the transform's position varies: keep a handle where DecoderSync finds it.
+            env.lapal_transform = transform
         return env
 
     def __repr__(self) -> str:
@@ -347,8 +353,8 @@ class DecoderSync:
     """
 
     #: Where the decoder sits on a worker: its collector's env is the factory's
-    #: ``TransformedEnv``, whose transform is the ``LatentActionTransform``.
-    PATH = "env.transform.cvae.decoder.load_state_dict"
+    #: ``TransformedEnv``, with its ``LatentActionTransform`` as ``lapal_transform``.
+    PATH = "env.lapal_transform.cvae.decoder.load_state_dict"
 
     def __init__(self, collector, cvae: ActionCVAE, *, every: int) -> None:
         self.collector = collector
