@@ -13,16 +13,17 @@ Two sections, written under ``--out`` (default ``benchmarks/ray_collection``):
   a ``LatentActionTransform`` (an untrained CVAE of the env's sizes) with a latent SAC
   actor, ``--frames-per-batch`` frames per batch, nothing learning. Per setup: start-up
   (construction, the Ray runtime and the workers included, until the first batch), env
-  frames/s over the next ``--frames`` frames, and the resident memory of this process
-  and all its descendants (the Ray runtime and workers) at the end (a sum of RSS, which
-  counts shared pages once per process).
+  frames/s over the next ``--frames`` frames (until the last batch arrives), and the
+  resident memory of this process and all its descendants (the Ray runtime and workers)
+  when the first batch arrives (a sum of RSS, which counts shared pages once per process).
 * ``job.csv``: ``examples/lapal_sac.py`` (task-agnostic LAPAL, ArmReach-10, ``--job-frames``
-  frames) with the local collector and with 2 Ray workers: the whole job's wall time and
+  frames, 8 envs) with the local collector and with 2 Ray workers of 4 envs: the whole
+  job's wall time and
   its training loop's (``train_wall_s``), i.e. whether moving collection to workers pays
   when the learner shares the machine.
 
-``table.md`` puts both side by side. The setups run one after another in one process,
-each Ray setup with its own local runtime (started and shut down by the collector).
+``table.md`` puts both side by side. Each setup runs in a fresh Python process (so its
+memory holds nothing of the others), each Ray setup with its own local runtime.
 """
 
 from __future__ import annotations
@@ -122,26 +123,45 @@ def time_collection(env_name: str, setup: str, args) -> dict:
         options = RayOptions(workers=workers, worker_memory_gb=1.0, object_store_gb=0.25)
         collector = make_ray_collector(factories, actor, **budget, options=options)
     assert collector is not None
-    frames, t_first = 0, None
+    frames, t_first, t_last, memory, startup = 0, None, None, 0.0, 0.0
     for batch in collector:
-        if t_first is None:
+        if t_first is None:  # every worker is up: the memory now, then the clock starts
+            startup = time.perf_counter() - t0
+            memory = tree_rss_mib()
             t_first = time.perf_counter()
         else:
             frames += batch.numel()
-    t_end = time.perf_counter()
-    memory = tree_rss_mib()
+            t_last = time.perf_counter()  # the last batch in, before the collector winds down
     collector.shutdown()
-    assert t_first is not None
+    assert t_first is not None and t_last is not None
     return {
         "env": env_name,
         "setup": setup,
         "num_envs_per_collector": args.num_envs,
         "frames_per_batch": args.frames_per_batch,
-        "startup_s": round(t_first - t0, 2),
+        "startup_s": round(startup, 2),
         "frames": frames,
-        "frames_per_s": round(frames / (t_end - t_first), 1),
+        "frames_per_s": round(frames / (t_last - t_first), 1),
         "rss_mib": round(memory),
     }
+
+
+def run_single(env_name: str, setup: str, args) -> dict:
+    """:func:`time_collection` in a fresh Python process (nothing left from other setups)."""
+    cmd = [
+        sys.executable,
+        __file__,
+        "--single",
+        env_name,
+        setup,
+        f"--num-envs={args.num_envs}",
+        f"--frames-per-batch={args.frames_per_batch}",
+        f"--frames={args.frames}",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{env_name} {setup} failed:\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def run_job(backend: str, args) -> dict:
@@ -157,11 +177,8 @@ def run_job(backend: str, args) -> dict:
             f"run.dir={tmp}",
             "run.name=job",
             f"collector.backend={backend}",
-            *(
-                ["collector.ray_workers=2", "collector.ray_worker_memory_gb=1"]
-                if backend == "ray"
-                else []
-            ),
+            # The same 8 envs in all: 2 workers x 4 envs.
+            *(["collector.ray_workers=2", "collector.num_envs=4"] if backend == "ray" else []),
         ]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
@@ -236,16 +253,22 @@ def main() -> None:
         "--no-job", action="store_true", help="skip the job section (the table keeps job.csv)"
     )
     parser.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
+    parser.add_argument(
+        "--single", nargs=2, metavar=("ENV", "SETUP"), help="time one setup in this process"
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "ray_collection")
     args = parser.parse_args()
     if args.quick:
         args.envs, args.frames, args.frames_per_batch = ["ArmReach-3"], 256, 64
         args.num_envs, args.no_job = 2, True
+    if args.single:  # one setup in this fresh process: its row on stdout's last line
+        print(json.dumps(time_collection(*args.single, args)), flush=True)
+        return
     args.out.mkdir(parents=True, exist_ok=True)
     collection = []
     for env_name in args.envs:
         for setup in args.setups:
-            row = time_collection(env_name, setup, args)
+            row = run_single(env_name, setup, args)
             print(json.dumps(row), flush=True)
             collection.append(row)
     write_csv(args.out / "collection.csv", collection)

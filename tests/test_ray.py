@@ -9,6 +9,7 @@ skipped where that is not a loopback address: they never contact another one.
 from __future__ import annotations
 
 import json
+import os
 import pickle
 import socket
 import subprocess
@@ -130,18 +131,36 @@ def runtime():
         ray.shutdown()
 
 
-def _listening_addresses() -> set[str]:
-    """Addresses of this machine's listening TCP sockets opened by Ray's processes."""
+def _descendants(pid: int) -> set[int]:
+    """The processes started (directly or not) by ``pid``: the Ray runtime and its workers."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            children.setdefault(int(stat.rsplit(")", 1)[1].split()[1]), []).append(int(entry.name))
+    found, todo = set(), list(children.get(pid, []))
+    while todo:
+        p = todo.pop()
+        found.add(p)
+        todo.extend(children.get(p, []))
+    return found
+
+
+def _listening_addresses(pids: set[int]) -> set[str]:
+    """Local addresses of the listening TCP sockets that processes ``pids`` hold."""
     out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True).stdout
     addresses = set()
     for line in out.splitlines():
         fields = line.split()
-        if len(fields) >= 6 and ("ray" in fields[5] or "gcs_server" in fields[5]):
+        if len(fields) >= 6 and any(f"pid={p}," in fields[5] for p in pids):
             addresses.add(fields[3].rsplit(":", 1)[0].removeprefix("[::ffff:").rstrip("]"))
     return addresses
 
 
-def _collection(actor, transform, *, workers=2, total_frames=256, decoder_of=None):
+def _collection(actor, transform, *, workers=2, total_frames=256, decoder_of=None, sync_every=10):
     from torchrl_lapal.trainers.distributed import make_ray_collector
 
     factories = [
@@ -155,7 +174,7 @@ def _collection(actor, transform, *, workers=2, total_frames=256, decoder_of=Non
         frames_per_batch=32,
         init_random_frames=0,
         resumed=False,
-        options=RayOptions(workers=workers),
+        options=RayOptions(workers=workers, decoder_sync_every=sync_every),
         decoder_of=decoder_of,
     )
 
@@ -165,12 +184,22 @@ def _equal(a: dict, b: dict) -> bool:
 
 
 @needs_loopback
-def test_ray_binds_to_loopback_only(runtime):
-    assert {node["NodeManagerAddress"] for node in ray.nodes()} == {"127.0.0.1"}
-    addresses = _listening_addresses()
-    if not addresses:
-        pytest.skip("ss shows no Ray sockets here")
-    assert addresses <= {"127.0.0.1", "localhost"}, addresses
+def test_ray_listens_on_loopback_only(runtime):
+    # The runtime's processes and the workers (with weight sync connected) are all
+    # descendants of this process; none may listen beyond loopback. (The learner's own
+    # weight-sync store listens in this process, at the host name's address: loopback
+    # here, or these tests are skipped.)
+    _, transform, actor, _ = _parts()
+    collection = _collection(actor, transform)
+    try:
+        assert {node["NodeManagerAddress"] for node in ray.nodes()} == {"127.0.0.1"}
+        if subprocess.run(["ss", "-V"], capture_output=True).returncode != 0:
+            pytest.skip("ss is not installed")
+        addresses = _listening_addresses(_descendants(os.getpid()))
+        assert addresses, "no listening socket found for the Ray processes"
+        assert addresses <= {"127.0.0.1"}, addresses
+    finally:
+        collection.shutdown()
 
 
 @needs_loopback
@@ -189,8 +218,17 @@ def test_worker_policy_weights_follow_the_learner_after_a_push(runtime):
         collection.collector.update_policy_weights_()  # TorchRL's RayWeightSyncScheme
         workers = collection.map_fn("policy.state_dict")
         assert all(_equal(w, actor.state_dict()) for w in workers)
-        # Iterating pushes to each worker whose batch the learner has used.
-        frames = sum(batch.numel() for batch in collection)
+        # Iterating pushes to each worker once the learner has used one of its batches.
+        frames = 0
+        for i, batch in enumerate(collection):
+            frames += batch.numel()
+            if i == 0:
+                with torch.no_grad():
+                    for p in actor.parameters():
+                        p.mul_(0.5)
+            if i == 6:  # five batches later, each worker has had one used (and a push)
+                workers = collection.map_fn("policy.state_dict")
+                assert all(_equal(w, actor.state_dict()) for w in workers)
         assert frames == 256 and collection.batches == 8
     finally:
         collection.shutdown()
@@ -199,7 +237,7 @@ def test_worker_policy_weights_follow_the_learner_after_a_push(runtime):
 @needs_loopback
 def test_workers_decode_with_the_learner_decoder_after_a_decoder_push(runtime):
     cvae, transform, actor, obs_dim = _parts()
-    collection = _collection(actor, transform, decoder_of=cvae)
+    collection = _collection(actor, transform, decoder_of=cvae, sync_every=3)
     obs, latent = torch.randn(5, obs_dim), torch.rand(5, 2) * 2 - 1
 
     def decoded_on_workers():
@@ -217,9 +255,14 @@ def test_workers_decode_with_the_learner_decoder_after_a_decoder_push(runtime):
             assert not any(torch.allclose(d, learner) for d in decoded_on_workers())
             collection.decoder_sync.push()
             assert all(torch.allclose(d, learner) for d in decoded_on_workers())
-        # The schedule: every decoder_sync_every (10) batches, between two batches.
-        sum(batch.numel() for batch in collection)
-        assert collection.batches == 8 and collection.decoder_sync.pushes == 2
+            # Every batch collected from now on was decoded with the pushed decoder.
+            batches = list(collection)
+            for batch in batches:
+                expected = cvae.decode(batch["observation"], batch["action"])
+                torch.testing.assert_close(batch["next", "env_action"], expected)
+        # The schedule: one push at construction, the one above, then one before the
+        # 4th and the 7th batches (decoder_sync_every=3).
+        assert len(batches) == 8 and collection.decoder_sync.pushes == 4
     finally:
         collection.shutdown()
 

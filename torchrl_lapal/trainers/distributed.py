@@ -19,8 +19,11 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import math
 import os
 import re
+import sys
+import time
 import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -45,9 +48,13 @@ __all__ = [
     "worker_tracebacks",
 ]
 
-#: Set (when unset) before a *local* Ray runtime starts, so that the workers it starts
-#: keep gloo (TorchRL's weight transport) on the loopback interface.
-LOCAL_RAY_ENV = {"GLOO_SOCKET_IFNAME": "lo"}
+#: Set (when unset) before a *local* Ray runtime starts: the workers it starts keep gloo
+#: (TorchRL's weight transport) on the loopback interface, and Ray's usage-stats report,
+#: on by default, never contacts its server.
+LOCAL_RAY_ENV = {
+    "GLOO_SOCKET_IFNAME": "lo0" if sys.platform == "darwin" else "lo",
+    "RAY_USAGE_STATS_ENABLED": "0",
+}
 
 #: Seed offset between two workers' envs (a prime, so worker seeds do not collide with
 #: the evaluation and demonstration seeds, which are offsets of 1000 and 2000).
@@ -100,7 +107,9 @@ class RayOptions:
         if not self.local:
             return {"address": self.address, "include_dashboard": False}
         return {
-            "num_cpus": max(1, round(self.workers * self.worker_cpus + 0.49)),
+            # A new runtime, even where RAY_ADDRESS or a `ray start` on this machine names one.
+            "address": "local",
+            "num_cpus": max(1, math.ceil(self.workers * self.worker_cpus - 1e-9)),
             "num_gpus": 0,
             "include_dashboard": False,
             "object_store_memory": int(self.object_store_gb * 2**30),
@@ -131,7 +140,8 @@ class EnvFactory:
         env_name: as :func:`~torchrl_lapal.envs.make_base_env` takes it.
 
     Keyword Args:
-        num_envs, seed: the worker's envs and their seed.
+        num_envs, seed: the worker's envs and their seed (also the seed of the worker
+            process's torch RNG).
         transform: appended to the base env (``None``: the base env as is).
         threads: torch threads of the worker process.
         base_kwargs: the rest of :func:`make_base_env`'s options.
@@ -162,6 +172,9 @@ class EnvFactory:
 
     def __call__(self) -> EnvBase:
         torch.set_num_threads(self.threads)
+        # The worker process's own torch RNG (the policy's sampling, random actions, torch
+        # envs' noise) starts from the worker's seed, not from torch's fixed default.
+        torch.manual_seed(self.seed)
         env = make_base_env(
             self.env_name, num_envs=self.num_envs, seed=self.seed, **self.base_kwargs
         )
@@ -210,6 +223,9 @@ def _loopback_node(ray):
     the ``ray.init`` call only and restored after.
     """
     constants = ray._private.ray_constants
+    if not hasattr(constants, "ENABLE_RAY_CLUSTER"):  # another Ray: start_ray checks the address
+        yield
+        return
     before = constants.ENABLE_RAY_CLUSTER
     constants.ENABLE_RAY_CLUSTER = False
     try:
@@ -222,8 +238,10 @@ def start_ray(options: RayOptions) -> bool:
     """Connects to ``options.address`` or starts a local runtime bound to loopback.
 
     Returns whether this call started (and so owns) the runtime: ``False`` when Ray
-    is already initialised in this process, which is then used as it is. A local
-    runtime whose node is not on ``127.0.0.1`` is shut down with an error.
+    is already initialised in this process, which is then used as it is (its own
+    address and settings win over ``options``). A local runtime whose node is not on
+    ``127.0.0.1`` is shut down with an error. :data:`LOCAL_RAY_ENV` is set first for a
+    local runtime (its processes inherit it).
     """
     ray = _import_ray()
     if ray.is_initialized():
@@ -259,7 +277,8 @@ def make_ray_collector(
     The budget rules are :func:`~torchrl_lapal.trainers.make_collector`'s: frames are
     counted in whole batches of ``frames_per_batch`` (each worker returns whole batches),
     a fresh run starts with ``init_random_frames`` random actions shared among the
-    workers, a resumed one acts with its policy at once. Collection is asynchronous (a
+    workers (rounded up to whole batches of each worker), a resumed one acts with its
+    policy at once. Collection is asynchronous (a
     batch is yielded as soon as one worker has it, the others keep stepping) and each
     worker receives the policy's weights after the learner has used its batch. The
     initial weights are pushed here, before the first batch. ``decoder_of``: the
@@ -277,7 +296,10 @@ def make_ray_collector(
     def whole_batches(n: int) -> int:
         return -(-n // frames_per_batch) * frames_per_batch
 
-    random_frames = 0 if resumed else whole_batches(init_random_frames)
+    # TorchRL gives each worker ``init_random_frames // workers``: whole batches of each.
+    per_worker = 0 if resumed else whole_batches(-(-init_random_frames // options.workers))
+    random_frames = per_worker * options.workers
+    since = time.time()  # worker logs older than this belong to someone else
     owns_runtime = start_ray(options)
     try:
         collector = _ray_collector(
@@ -290,7 +312,7 @@ def make_ray_collector(
             options,
         )
     except ray.exceptions.RayError as err:
-        error = _worker_error(err)  # read the worker logs before the runtime goes
+        error = _worker_error(err, since)  # read the worker logs before the runtime goes
         _shutdown_runtime(ray, owns_runtime)
         raise error from err
     except BaseException:
@@ -304,13 +326,13 @@ def make_ray_collector(
             sync = DecoderSync(collector, decoder_of, every=options.decoder_sync_every)
             sync.push()
     except BaseException as err:
-        surfaced = _worker_error(err) if isinstance(err, ray.exceptions.RayError) else None
+        surfaced = _worker_error(err, since) if isinstance(err, ray.exceptions.RayError) else None
         collector.shutdown()
         _shutdown_runtime(ray, owns_runtime)
         if surfaced is not None:
             raise surfaced from err
         raise
-    return RayCollection(collector, sync, owns_runtime=owns_runtime)
+    return RayCollection(collector, sync, owns_runtime=owns_runtime, since=since)
 
 
 def _shutdown_runtime(ray, owned: bool) -> None:
@@ -382,8 +404,11 @@ def _first_traceback(text: str, max_chars: int) -> str | None:
     return text[start : start + max_chars] if start >= 0 else None
 
 
-def worker_tracebacks(max_chars: int = 6000) -> list[str]:
-    """The first Python traceback of each worker log of the current Ray session, newest log first."""
+def worker_tracebacks(max_chars: int = 6000, since: float = 0.0) -> list[str]:
+    """The first Python traceback of each worker log of the current Ray session, newest log first.
+
+    Only logs modified at or after ``since`` (a ``time.time()``) are read.
+    """
     ray = _import_ray()
     try:
         node = ray._private.worker._global_node
@@ -395,8 +420,11 @@ def worker_tracebacks(max_chars: int = 6000) -> list[str]:
     names = [
         n
         for n in os.listdir(logs)
-        if (n.startswith("worker-") and n.endswith(".err"))
-        or (n.startswith("python-core-worker-") and n.endswith(".log"))
+        if (
+            (n.startswith("worker-") and n.endswith(".err"))
+            or (n.startswith("python-core-worker-") and n.endswith(".log"))
+        )
+        and os.path.getmtime(os.path.join(logs, n)) >= since
     ]
     found = []
     for name in sorted(names, key=lambda n: -os.path.getmtime(os.path.join(logs, n))):
@@ -407,21 +435,33 @@ def worker_tracebacks(max_chars: int = 6000) -> list[str]:
     return found
 
 
-def _worker_error(err: BaseException) -> RayWorkerError:
-    """``err`` (Ray's report of a dead worker) with the worker's own traceback.
+def _error_traceback(err: BaseException, max_chars: int = 6000) -> str | None:
+    """The remote traceback Ray's error carries: a task's, or the creation task's of a dead actor."""
+    for candidate in (err, getattr(err, "cause", None)):
+        trace = getattr(candidate, "traceback_str", None)
+        if isinstance(trace, str) and trace.strip():
+            return trace[:max_chars]
+    return None
 
-    Ray's message for a worker that died in a task carries the worker's traceback; when
-    it does not, the traceback is read from the worker logs of this node.
+
+def _worker_error(err: BaseException, since: float = 0.0) -> RayWorkerError:
+    """``err`` (Ray's report of a failed worker) with the worker's own traceback.
+
+    Ray's error carries the remote traceback when the worker raised in a task (or in
+    its constructor); when its process died instead, the traceback is read from the
+    worker logs of this node written since ``since`` (a ``time.time()``; on a cluster
+    the failing worker may be elsewhere: then ``ray logs`` has it).
     """
     text = str(err)
-    trace = _first_traceback(text, 6000)
+    trace = _error_traceback(err) or _first_traceback(text, 6000)
     if trace is None:
-        traces = worker_tracebacks()
+        traces = worker_tracebacks(since=since)
         trace = traces[0] if traces else None
     if trace is None:
         return RayWorkerError(
-            f"a Ray collector worker failed ({type(err).__name__}: {text[:1000]}); no traceback "
-            "was found in the error or in this node's Ray worker logs (see `ray logs --help`)"
+            f"a Ray collector worker (or its link to the learner) failed "
+            f"({type(err).__name__}): {text[:3000]}\nNo traceback was found in the error or "
+            "in this node's Ray worker logs; on a cluster, see `ray logs --help`."
         )
     cause = _ERROR_LINE.search(trace)
     head = cause.group(0) if cause else type(err).__name__
@@ -436,9 +476,10 @@ class RayCollection:
     Iterating yields the collector's batches, with two additions: the decoder push of
     :class:`DecoderSync` (when given) runs between two batches, after the learner's
     updates; and a worker's failure is raised as :class:`RayWorkerError` with the
-    worker's own traceback. A remote collector that dies reaches the learner as an
-    unrelated Ray error (a ``TypeError`` or ``ActorDiedError``) while its real
-    traceback is only in the worker's log, which this reads.
+    worker's own traceback. A remote collector that fails reaches the learner as Ray's
+    ``ActorDiedError`` or ``RayTaskError``, whose first line is about the actor; the
+    worker's exception is in the error's remote traceback or, when its process died,
+    only in the worker's log, which this reads.
 
     :meth:`update_policy_weights_` does nothing: the collector pushes the policy's
     weights to each worker itself once the learner has used that worker's batch
@@ -448,9 +489,15 @@ class RayCollection:
     """
 
     def __init__(
-        self, collector, decoder_sync: DecoderSync | None = None, *, owns_runtime: bool = False
+        self,
+        collector,
+        decoder_sync: DecoderSync | None = None,
+        *,
+        owns_runtime: bool = False,
+        since: float = 0.0,
     ) -> None:
         self.collector = collector
+        self.since = since
         self.decoder_sync = decoder_sync
         self.owns_runtime = owns_runtime
         self.batches = 0
@@ -469,7 +516,7 @@ class RayCollection:
                 self.batches += 1
                 yield data
         except ray.exceptions.RayError as err:
-            raise _worker_error(err) from err
+            raise _worker_error(err, self.since) from err
 
     def update_policy_weights_(self, *args, **kwargs) -> None:
         """Nothing: the collector pushes after each consumed batch (see the class docstring)."""
