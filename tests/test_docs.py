@@ -22,6 +22,7 @@ PUBLIC_MODULES = [
     "torchrl_lapal.data.minari_io",
     "torchrl_lapal.trainers.configs",
     "torchrl_lapal.trainers",
+    "torchrl_lapal.trainers.distributed",
     "torchrl_lapal.modules.sac",
     "torchrl_lapal.modules.functional",
     "torchrl_lapal.viz",

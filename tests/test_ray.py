@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from test_examples import TINY
 from torchrl.envs import Compose, Transform
 
 from torchrl_lapal.envs import LatentActionTransform, make_base_env
@@ -320,25 +321,6 @@ def test_a_worker_failure_surfaces_with_its_traceback(runtime, where):
         assert "Traceback (most recent call last)" in str(info.value)
     finally:
         cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
-
-
-TINY = [
-    "env=ArmReach-4",
-    "demos.num=8",
-    "collector.total_frames=512",
-    "collector.frames_per_batch=64",
-    "collector.num_envs=4",
-    "collector.init_random_frames=128",
-    "sac.utd=0.25",
-    "cvae.iterations=50",
-    "eval.every_frames=256",
-    "eval.episodes=4",
-    "sac.batch_size=32",
-    "sac.actor_cells=[32,32]",
-    "sac.critic_cells=[32,32]",
-    "run.progress=false",
-    "compute.compile=false",
-]
 
 
 @needs_loopback
