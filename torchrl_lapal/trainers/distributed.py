@@ -34,6 +34,7 @@ from torchrl.envs import EnvBase, Transform, TransformedEnv
 
 from torchrl_lapal.envs.factory import make_base_env
 from torchrl_lapal.modules.cvae import ActionCVAE
+from torchrl_lapal.trainers.loop import whole_batches
 
 __all__ = [
     "LOCAL_RAY_ENV",
@@ -293,11 +294,10 @@ def make_ray_collector(
         raise ValueError(f"expected {options.workers} env factories, got {len(factories)}")
     from torchrl.collectors import Collector
 
-    def whole_batches(n: int) -> int:
-        return -(-n // frames_per_batch) * frames_per_batch
-
     # TorchRL gives each worker ``init_random_frames // workers``: whole batches of each.
-    per_worker = 0 if resumed else whole_batches(-(-init_random_frames // options.workers))
+    per_worker = (
+        0 if resumed else whole_batches(-(-init_random_frames // options.workers), frames_per_batch)
+    )
     random_frames = per_worker * options.workers
     since = time.time()  # worker logs older than this belong to someone else
     owns_runtime = start_ray(options)
@@ -307,7 +307,7 @@ def make_ray_collector(
             factories,
             policy,
             frames_per_batch,
-            whole_batches(total_frames - frames),
+            whole_batches(total_frames - frames, frames_per_batch),
             random_frames,
             options,
         )

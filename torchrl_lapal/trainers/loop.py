@@ -19,6 +19,16 @@ COLLECTED_KEYS: tuple = (("next", "observation"), ("next", "reward"), "observati
 __all__ = ["OffPolicyLoop", "collector_from_config", "make_collector"]
 
 
+def whole_batches(frames: int, frames_per_batch: int) -> int:
+    """``frames`` rounded up to whole batches, as TorchRL's collectors count them.
+
+    Examples:
+        >>> whole_batches(100, 64), whole_batches(128, 64), whole_batches(0, 64)
+        (128, 128, 0)
+    """
+    return -(-frames // frames_per_batch) * frames_per_batch
+
+
 def make_collector(
     env: EnvBase,
     policy,
@@ -46,16 +56,12 @@ def make_collector(
     """
     if frames >= total_frames:
         return None
-
-    def whole_batches(n: int) -> int:
-        return -(-n // frames_per_batch) * frames_per_batch
-
     return Collector(
         env,
         policy,
         frames_per_batch=frames_per_batch,
-        total_frames=whole_batches(total_frames - frames),
-        init_random_frames=0 if resumed else whole_batches(init_random_frames),
+        total_frames=whole_batches(total_frames - frames, frames_per_batch),
+        init_random_frames=0 if resumed else whole_batches(init_random_frames, frames_per_batch),
         device=device,
         # The actors here need no InitTracker (no recurrent state): keep the env as given.
         auto_register_policy_transforms=False,
