@@ -346,3 +346,22 @@ def test_lapal_sac_with_two_ray_workers_reaches_its_budget(tmp_path, mode):
     assert summary["collector"] == "ray (local runtime): 2 workers x 4 envs"
     rows = (tmp_path / "run" / "eval.csv").read_text().strip().splitlines()
     assert [int(r.split(",")[0]) for r in rows[1:]] == [0, 256, 512]
+
+
+@needs_loopback
+def test_train_expert_with_two_ray_workers_reaches_its_budget(tmp_path):
+    from test_train_expert import _expert_script
+
+    proc = _expert_script(
+        tmp_path,
+        "collector.total_frames=800",
+        "collector.backend=ray",
+        "collector.ray_workers=2",
+        "collector.ray_worker_memory_gb=0.5",
+        "collector.ray_object_store_gb=0.1",
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    meta = json.loads((tmp_path / "expert" / "expert.json").read_text())
+    assert meta["training_frames"] == 800
+    rows = (tmp_path / "expert" / "eval.csv").read_text().strip().splitlines()
+    assert [int(r.split(",")[0]) for r in rows[1:]] == [400, 800]
