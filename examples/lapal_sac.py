@@ -8,6 +8,7 @@ Usage::
     python examples/lapal_sac.py env=ArmReach-30 collector.total_frames=60000 cvae.latent_dim=2
     python examples/lapal_sac.py env=HalfCheetah-v5   # the preset names the committed expert
     python examples/lapal_sac.py --multirun seed=0,1,2  # a seed sweep, one run after another
+    python examples/lapal_sac.py collector.backend=ray  # envs on 2 Ray workers (docs/distributed.md)
     python examples/lapal_sac.py --help               # every option with its default and help
 
 The configuration is ``examples/configs/lapal_sac.yaml`` (groups ``env``, ``demos``,

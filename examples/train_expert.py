@@ -6,6 +6,7 @@ Usage::
     python examples/train_expert.py env=Walker2d-v5 collector.total_frames=1000000 seed=1
     python examples/train_expert.py env=HalfCheetah-v5 run.resume=true # continue run.out_dir's run
     python examples/train_expert.py env=Door-Panda-v0 eval.target_success=0.9375
+    python examples/train_expert.py env=Door-Panda-v0 collector.backend=ray collector.ray_workers=4
     python examples/train_expert.py --help                             # every option
 
 The configuration is ``examples/configs/train_expert.yaml`` (groups ``env``,
