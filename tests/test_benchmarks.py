@@ -45,6 +45,7 @@ def _benchmark(script: str, *args) -> subprocess.CompletedProcess:
     return proc
 
 
+@pytest.mark.slow  # a benchmark script end to end (30-80 s): python -m pytest -m slow
 def test_throughput_benchmark_writes_its_tables(tmp_path):
     """``benchmarks/throughput.py --quick``: every section runs and writes its CSV and table."""
     _benchmark(
@@ -69,6 +70,7 @@ def test_throughput_benchmark_writes_its_tables(tmp_path):
     assert "updates/s" in table and "HalfCheetah-v5" in table
 
 
+@pytest.mark.slow  # a benchmark script end to end (30-80 s): python -m pytest -m slow
 def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
     """``benchmarks/imitation.py run`` (tidy CSVs, resumable) then ``report`` (figure, table)."""
     script = str(ROOT / "benchmarks" / "imitation.py")
@@ -249,6 +251,7 @@ def test_diagnose_measures_what_the_decoder_and_discriminator_read():
 DIAGNOSE = [sys.executable, str(ROOT / "benchmarks" / "diagnose.py")]
 
 
+@pytest.mark.slow  # a benchmark script end to end (30-80 s): python -m pytest -m slow
 def test_diagnose_reads_a_run_folder(tmp_path):
     assert _run(tmp_path, "algo=lapal").returncode == 0
     out = tmp_path / "diag.md"

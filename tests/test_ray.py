@@ -324,7 +324,12 @@ def test_a_worker_failure_surfaces_with_its_traceback(runtime, where):
 
 
 @needs_loopback
-@pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
+@pytest.mark.parametrize(
+    "mode",
+    # The decoder push itself is checked above, in-process; the whole task-aware run
+    # (about 25 s) runs with -m slow.
+    ["task_agnostic", pytest.param("task_aware", marks=pytest.mark.slow)],
+)
 def test_lapal_sac_with_two_ray_workers_reaches_its_budget(tmp_path, mode):
     cmd = [
         sys.executable,
@@ -349,6 +354,7 @@ def test_lapal_sac_with_two_ray_workers_reaches_its_budget(tmp_path, mode):
 
 
 @needs_loopback
+@pytest.mark.slow  # the same collector_from_config path as lapal_sac.py's, about 20 s
 def test_train_expert_with_two_ray_workers_reaches_its_budget(tmp_path):
     from test_train_expert import _expert_script
 
