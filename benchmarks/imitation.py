@@ -216,6 +216,39 @@ def largest_drop(curves: list[dict], budget: int) -> dict[str, list[float]]:
     return out
 
 
+def drop_after_reaching(
+    curves: list[dict], budget: int, level: float = 0.5
+) -> dict[str, list[tuple[str, float | None]]]:
+    """Per algo: ``(seed, drop)`` for each seed, the stability measure of the report.
+
+    ``drop`` is the largest fall of the seed's normalized return below its running best,
+    counted from its first evaluation at or above ``level`` (a fraction of the expert's
+    return) up to ``budget``; ``None`` where the seed never reached ``level`` by then.
+    A near-monotonic curve has a drop close to 0.
+    """
+    out: dict[str, list[tuple[str, float | None]]] = {}
+    for (algo, seed), points in _seeds_reaching(curves, budget).items():
+        inside = [value for frames, value in points if 0 < frames <= budget]
+        reached = next((i for i, value in enumerate(inside) if value >= level), None)
+        drop: float | None = None
+        if reached is not None:
+            best, drop = inside[reached], 0.0
+            for value in inside[reached:]:
+                best = max(best, value)
+                drop = max(drop, best - value)
+        out.setdefault(algo, []).append((seed, drop))
+    return out
+
+
+def _per_seed(pairs: list[tuple[str, float | None]]) -> str:
+    if not pairs:
+        return "-"
+    return ", ".join(
+        f"seed {seed}: " + ("not reached" if drop is None else f"{drop:.3f}")
+        for seed, drop in pairs
+    )
+
+
 def _mean_std(v: list[float]) -> str:
     if len(v) > 1:
         return f"{statistics.mean(v):.3f} ± {statistics.pstdev(v):.3f} (n={len(v)})"
@@ -234,17 +267,22 @@ def cmd_report(args) -> None:
         "",
         "| algo | "
         + " | ".join(f"{b:,} frames" for b in budgets)
-        + f" | largest drop below the running best, to {budgets[-1]:,} |",
-        "|---|" + "---|" * (len(budgets) + 1),
+        + f" | largest drop below the running best, to {budgets[-1]:,} "
+        + "| drop after first reaching 0.5, per seed |",
+        "|---|" + "---|" * (len(budgets) + 2),
     ]
     for algo in algos:
         cells = [_mean_std(at_budget(curves, b).get(algo, [])) for b in budgets]
         cells.append(_mean_std(largest_drop(curves, budgets[-1]).get(algo, [])))
+        cells.append(_per_seed(drop_after_reaching(curves, budgets[-1]).get(algo, [])))
         lines.append(f"| {algo} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "Largest drop: the biggest fall of a seed's normalized return below the best it had "
-        "reached at an earlier evaluation (after frame 0); 0 for a monotonic curve.",
+        "reached at an earlier evaluation (after frame 0); 0 for a monotonic curve. "
+        "Drop after first reaching 0.5: the same, counted from the seed's first evaluation "
+        "at half the expert's return or more (the stability measure: near-monotonic "
+        "learning keeps it close to 0); 'not reached' if it never got there.",
     ]
     walls = [float(r["wall_s"]) for r in results]
     if walls:

@@ -152,6 +152,27 @@ def test_largest_drop_measures_falls_below_the_running_best():
     assert largest_drop(sparse, 400) == {}  # nothing evaluated in (0, 400]: not "monotonic"
 
 
+def test_drop_after_reaching_half_the_expert_counts_only_from_there():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import drop_after_reaching
+
+    def curve(algo, seed, values):
+        return [
+            {"algo": algo, "seed": seed, "env_frames": str(f), "normalized_return": str(v)}
+            for f, v in zip((0, 100, 200, 300, 400), values, strict=True)
+        ]
+
+    curves = curve("lapal", "0", [0.0, 0.4, 0.1, 0.6, 0.55])  # the 0.3 fall is before 0.5
+    curves += curve("lapal", "1", [0.0, 0.5, 0.9, 0.6, 0.95])  # falls 0.3 after reaching 0.5
+    curves += curve("gail", "0", [0.9, 0.2, 0.3, 0.4, 0.45])  # frame 0 does not count
+    drops = drop_after_reaching(curves, 400)
+    assert drops["lapal"][0] == ("0", pytest.approx(0.05))
+    assert drops["lapal"][1] == ("1", pytest.approx(0.3))
+    assert drops["gail"] == [("0", None)]  # never reached 0.5 after frame 0
+    assert drop_after_reaching(curves, 200)["lapal"][0] == ("0", None)  # 0.6 comes at 300
+    assert drop_after_reaching(curves, 400, level=0.95)["lapal"][1] == ("1", 0.0)
+
+
 def test_at_budget_takes_each_seeds_last_evaluation_up_to_the_budget():
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from imitation import at_budget
