@@ -61,10 +61,20 @@ def test_every_env_preset_composes_into_a_valid_config(preset):
     cfg = OmegaConf.to_object(_compose("lapal_sac", [f"env={preset}"]))
     assert isinstance(cfg, LapalSACConfig)
     assert cfg.env.name.split("-")[0] == preset.split("-")[0]
-    if cfg.env.expert_path is not None:  # presets name experts committed in the repository
-        assert (ROOT / cfg.env.expert_path).with_suffix(".json").is_file() or preset.startswith(
-            "Door"
-        )
+    if cfg.env.expert_path is None:
+        return
+    metadata = (ROOT / cfg.env.expert_path).with_suffix(".json")
+    if preset in UNTRAINED_EXPERTS:
+        assert not metadata.is_file(), f"{preset}'s expert exists: drop it from UNTRAINED_EXPERTS"
+        return
+    # presets name experts committed in the repository, made with the preset's own env options
+    expert = json.loads(metadata.read_text())
+    assert expert["env"] == cfg.env.name
+    assert expert.get("env_kwargs", {}) == dict(cfg.env.kwargs)
+
+
+#: Env presets whose expert has not been trained yet.
+UNTRAINED_EXPERTS = {"Door-IIWA-v0"}
 
 
 def test_bad_values_are_refused_with_the_option_named():
