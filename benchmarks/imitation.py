@@ -352,7 +352,8 @@ def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> N
     plt.close(fig)
 
 
-def main(argv=None) -> None:
+def parser() -> argparse.ArgumentParser:
+    """The command line of ``run`` and ``report``."""
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -372,7 +373,11 @@ def main(argv=None) -> None:
     q = sub.add_parser("report", help="figure and table from <out>/curves.csv")
     q.add_argument("--out", type=Path, required=True)
     q.add_argument("--budgets", type=int, nargs="*", default=None)
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv=None) -> None:
+    args = parser().parse_args(argv)
     (cmd_run if args.command == "run" else cmd_report)(args)
 
 

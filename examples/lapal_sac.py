@@ -6,7 +6,7 @@ Usage::
     python examples/lapal_sac.py algo=gail seed=1     # the GAIL baseline on identical code
     python examples/lapal_sac.py mode=task_aware      # task-aware LAPAL (encoder and decoder train)
     python examples/lapal_sac.py env=ArmReach-30 collector.total_frames=60000 cvae.latent_dim=2
-    python examples/lapal_sac.py env=HalfCheetah-v5   # the preset names the committed expert
+    python examples/lapal_sac.py env=HalfCheetah-v5   # the committed expert and its imitation preset
     python examples/lapal_sac.py --multirun seed=0,1,2  # a seed sweep, one run after another
     python examples/lapal_sac.py collector.backend=ray  # envs on 2 Ray workers (docs/distributed.md)
     python examples/lapal_sac.py --help               # every option with its default and help
@@ -15,7 +15,8 @@ The configuration is ``examples/configs/lapal_sac.yaml`` (groups ``env``, ``demo
 ``collector``, ``cvae``, ``discriminator``, ``sac``, ``task_aware``, ``eval``,
 ``compute``, ``logger``, ``run``), checked against
 :class:`torchrl_lapal.trainers.configs.LapalSACConfig`; ``env=<preset>`` picks a file of
-``examples/configs/env/``.
+``examples/configs/env/`` and, where one exists, the imitation settings of
+``examples/configs/imitation/`` (``docs/presets.md``; ``'~imitation'`` leaves them out).
 
 Everything lands in ``<run.dir>/<env>__<algo>__<seed>__<time>/``: ``config.json``,
 ``eval.csv``, CSV logs (or wandb with ``logger.backend=wandb``), ``learning_curve.png``,

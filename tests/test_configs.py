@@ -69,8 +69,9 @@ def test_every_env_preset_composes_into_a_valid_config(preset):
         return
     # presets name experts committed in the repository, made with the preset's own env options
     expert = json.loads(metadata.read_text())
-    assert expert["env"] == cfg.env.name
-    assert expert.get("env_kwargs", {}) == dict(cfg.env.kwargs)
+    trained = OmegaConf.to_object(_compose("train_expert", [f"env={preset}"]))
+    assert expert["env"] == trained.env.name
+    assert expert.get("env_kwargs", {}) == dict(trained.env.kwargs)
 
 
 #: Env presets whose expert has not been trained yet.
@@ -189,3 +190,73 @@ def test_readme_command_runs(command, tmp_path):
     assert len(summaries) == (len(seeds.group(1).split(",")) if seeds else 1)
     for path in summaries:
         assert json.loads(path.read_text())["env_frames"] >= 128
+
+
+# ---- the imitation presets ------------------------------------------------------------------
+
+IMITATION = sorted(p.stem for p in (CONFIGS / "imitation").glob("[!_]*.yaml"))
+
+
+def _values(overrides: list[str]) -> dict:
+    return to_dict(OmegaConf.to_object(_compose("lapal_sac", overrides)))
+
+
+@pytest.mark.parametrize("preset", IMITATION)
+def test_each_imitation_preset_applies_with_its_env_and_only_there(preset):
+    assert (CONFIGS / "env" / f"{preset}.yaml").is_file(), "an imitation preset with no env preset"
+    with_preset = _values([f"env={preset}"])
+    without = _values([f"env={preset}", "~imitation"])
+    assert with_preset != without
+    assert without["collector"] == _values([])["collector"]  # the default job's values
+    # a command-line value still wins over the preset
+    assert _values([f"env={preset}", "cvae.iterations=7"])["cvae"]["iterations"] == 7
+    assert with_preset["collector"]["total_frames"] >= 1_000_000
+    assert preset in (ROOT / "docs" / "presets.md").read_text()
+
+
+def test_imitation_presets_hold_the_measured_settings():
+    walker = _values(["env=Walker2d-v5"])
+    assert walker["discriminator"]["gradient_penalty"] == 10.0
+    assert (walker["collector"]["num_envs"], walker["sac"]["utd"]) == (1, 1.0)
+    assert walker["env"]["kwargs"] == {"terminate_when_unhealthy": False}
+    cheetah = _values(["env=HalfCheetah-v5"])
+    assert (cheetah["collector"]["num_envs"], cheetah["sac"]["utd"]) == (8, 0.125)
+    assert cheetah["cvae"]["iterations"] == 100_000
+    assert _values(["env=Humanoid-v5"])["cvae"]["beta"] == 1e-4
+    sawyer = _values(["env=Door-Sawyer-v0"])
+    panda = _values(["env=Door-Panda-v0"])
+    assert {k: v for k, v in sawyer.items() if k != "env"} == {
+        k: v for k, v in panda.items() if k != "env"
+    }
+    assert sawyer["env"]["kwargs"] == {"arm_kp": 3.0} and panda["eval"]["episodes"] == 8
+    # ArmReach presets keep the default job (tuned for ArmReach)
+    assert _values(["env=ArmReach-30"])["collector"] == _values([])["collector"]
+
+
+def benchmark_harness_commands() -> list[tuple[str, str]]:
+    """``benchmarks/imitation.py run`` commands in the benchmark READMEs and the docs."""
+    out = []
+    pages = [*(ROOT / "benchmarks").rglob("README.md"), *(ROOT / "docs").glob("*.md")]
+    for page in sorted(pages):
+        for block in re.findall(r"```bash\n(.*?)```", page.read_text(), flags=re.S):
+            for line in block.replace("\\\n", " ").splitlines():
+                if "benchmarks/imitation.py run" in line:
+                    out.append((str(page.relative_to(ROOT)), " ".join(line.split())))
+    return out
+
+
+@pytest.mark.parametrize(("page", "command"), benchmark_harness_commands())
+def test_benchmark_commands_compose_into_valid_configs(page, command):
+    """Each harness command of a README, composed for each of its algos as the harness would."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import example_command, parser
+
+    args = parser().parse_args(shlex.split(command, comments=True)[2:])
+    for algo in args.algos:
+        cmd = example_command(args.env, algo, args.seeds[0], args.out, "x", args)
+        assert isinstance(OmegaConf.to_object(_compose("lapal_sac", cmd[2:])), LapalSACConfig)
+
+
+def test_the_benchmark_commands_are_found():
+    pages = {page for page, _ in benchmark_harness_commands()}
+    assert {"benchmarks/mujoco/walker2d_utd1_gp/README.md", "docs/robosuite.md"} <= pages

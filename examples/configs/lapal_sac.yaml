@@ -1,14 +1,18 @@
 # LAPAL (or GAIL) with SAC: examples/lapal_sac.py
 # Values and types come from torchrl_lapal.trainers.configs.LapalSACConfig (the schema, with
 # each option's help: --help); this file sets the same values, grouped, for reading and
-# editing. Override on the command line: group.key=value; presets: env=<file of env/>.
+# editing. Override on the command line: group.key=value; presets: env=<file of env/>, which
+# also selects imitation/<env>.yaml where one exists.
 defaults:
   - lapal_sac_schema
   - env: ArmReach
+  - _self_
+  # The imitation settings that work for the chosen env (imitation/<env preset>.yaml), after
+  # this file's values, which are the default job's (ArmReach). `~imitation` drops them.
+  - optional imitation: ${env}
   - override hydra/help: lapal_sac
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
-  - _self_
 
 algo: lapal
 mode: task_agnostic

@@ -1,0 +1,17 @@
+# @package _global_
+# LAPAL / GAIL on Ant-v5 (env=Ant-v5 of examples/lapal_sac.py).
+# The authors' regime and CVAE budget (100k iterations, KL weight 1e-3). Measured with 10k
+# iterations (benchmarks/mujoco/ant): task-agnostic LAPAL 0.803 ± 0.109 at 400k frames (2
+# seeds); 100k is the authors' value and lifted HalfCheetah from 0.23 to 0.94, and is not
+# measured on Ant yet. Fixed 1000-step episodes, as the demonstrations have.
+defaults:
+  - _authors_regime
+  - _self_
+env:
+  kwargs:
+    terminate_when_unhealthy: false
+collector:
+  total_frames: 1000000
+cvae:
+  iterations: 100000
+  beta: 0.001

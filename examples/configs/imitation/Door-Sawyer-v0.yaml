@@ -1,0 +1,5 @@
+# @package _global_
+# LAPAL / GAIL on robosuite Door, Sawyer arm: the settings of the Panda arm's preset.
+defaults:
+  - Door-Panda-v0
+  - _self_
