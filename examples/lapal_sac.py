@@ -20,7 +20,10 @@ The configuration is ``examples/configs/lapal_sac.yaml`` (groups ``env``, ``demo
 
 Everything lands in ``<run.dir>/<env>__<algo>__<seed>__<time>/``: ``config.json``,
 ``eval.csv``, CSV logs (or wandb with ``logger.backend=wandb``), ``learning_curve.png``,
-``checkpoint.pt`` and ``summary.json``. ``run.name=<name> run.resume=true`` continues a
+``checkpoint.pt``, ``summary.json``, the final policy (``policy.pt/json``; ``cvae.pt/json``
+for LAPAL) and the best-evaluated one so far (``best_policy.*``, ``best_cvae.*``: kept
+because an adversarial run can fall after a good evaluation; it is chosen with the env's
+own reward). ``run.name=<name> run.resume=true`` continues a
 crashed run from its last checkpoint (networks, optimisers, frame counters, torch
 RNG state and curve) and, with ``run.save_replay=true`` (default), the filled part of the
 agent replay buffer (``replay/``: a snapshot, then each checkpoint appends only the
@@ -260,7 +263,29 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         curve.add(
             at_frames, stats.mean, stats.std, wall_s=run_seconds(), success_rate=stats.success_rate
         )
+        if curve.last_is_best():  # kept in case a later evaluation falls (adversarial runs can)
+            save_snapshot(
+                "best_",
+                frames=at_frames,
+                return_mean=stats.mean,
+                normalized_return=curve.normalized(stats.mean),
+                success_rate=stats.success_rate,
+                selected_by="highest evaluation return so far (the env's own reward)",
+            )
         return stats.mean
+
+    def save_snapshot(prefix: str, **metadata) -> None:
+        """``<prefix>policy.*`` (and ``<prefix>cvae.*`` for LAPAL) in the run folder."""
+        meta = {"env": env_name, "env_kwargs": env_kw["env_kwargs"], "algo": label, **metadata}
+        save_policy(
+            actor,
+            run / f"{prefix}policy",
+            observation_dim=obs_dim,
+            num_cells=tuple(cfg.sac.actor_cells),
+            metadata=meta,
+        )
+        if cvae is not None:
+            save_cvae(cvae, run / f"{prefix}cvae", metadata={**meta, "cvae_beta": cfg.cvae.beta})
 
     if not curve.rows:
         evaluate_and_record(0)
@@ -343,16 +368,7 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         "collector": collector_label(cfg.collector),
     }
     # The final policy (and latent space) as weights + JSON, for examples/transfer.py.
-    meta = {"env": env_name, "env_kwargs": env_kw["env_kwargs"], "algo": label, "frames": frames}
-    save_policy(
-        actor,
-        run / "policy",
-        observation_dim=obs_dim,
-        num_cells=tuple(cfg.sac.actor_cells),
-        metadata=meta,
-    )
-    if cvae is not None:
-        save_cvae(cvae, run / "cvae", metadata={**meta, "cvae_beta": cfg.cvae.beta})
+    save_snapshot("", frames=frames)
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     plot_learning_curve(run / "eval.csv", run / "learning_curve.png", title=name)
     print(json.dumps(summary, indent=2))

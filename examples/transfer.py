@@ -17,6 +17,9 @@ CVAE's training; checked against :class:`torchrl_lapal.trainers.configs.Transfer
 
 ``source_run`` is a finished ``examples/lapal_sac.py`` run folder (it holds
 ``policy.pt/json``, the latent policy, and ``cvae.pt/json``, the source latent space).
+``source_policy=best`` takes the run's best-evaluated policy instead
+(``best_policy.*``, ``best_cvae.*``): it was chosen with the source env's own reward,
+which the imitation itself never sees, so say so when reporting it.
 The target demonstrations (``demos_path``, default ``demos/<target>``) are loaded if they exist, else
 collected from the target expert (``env.expert_path``, default
 ``experts/<target>/expert``) and saved. A new
@@ -65,7 +68,8 @@ from torchrl_lapal.viz import render_episodes
 
 def main(cfg: TransferConfig) -> dict:
     source = Path(cfg.source_run)
-    for name in ("policy.json", "cvae.json"):
+    prefix = "" if cfg.source_policy == "final" else "best_"
+    for name in (f"{prefix}policy.json", f"{prefix}cvae.json"):
         if not (source / name).is_file():
             raise FileNotFoundError(
                 f"{source / name} not found: source_run must be a finished LAPAL run "
@@ -77,9 +81,10 @@ def main(cfg: TransferConfig) -> dict:
     target_name = cfg.env.name
     target = env_folder_name(target_name)
     out = Path(cfg.out_dir or source / "transfer" / target)
-    latent_policy = load_policy(source / "policy")
-    source_cvae = load_cvae(source / "cvae").requires_grad_(False)
-    source_meta = json.loads((source / "cvae.json").read_text())
+    latent_policy = load_policy(source / f"{prefix}policy")
+    source_cvae = load_cvae(source / f"{prefix}cvae").requires_grad_(False)
+    source_meta = json.loads((source / f"{prefix}cvae.json").read_text())
+    source_policy_meta = json.loads((source / f"{prefix}policy.json").read_text())
     source_config = flat_config(json.loads((source / "config.json").read_text()))
     env_kwargs = dict(cfg.env.kwargs)
     batched = is_arm_reach(target_name)  # ArmReach runs its episodes as one batch
@@ -137,6 +142,8 @@ def main(cfg: TransferConfig) -> dict:
     result.settings.update(
         {
             "source_run": str(source),
+            "source_policy": cfg.source_policy,
+            "source_policy_at_frames": source_policy_meta.get("frames"),
             "source_env": source_meta.get("env"),
             "target_env": target_name,
             "target_env_kwargs": env_kwargs,

@@ -72,6 +72,16 @@ def test_example_runs_and_writes_its_outputs(tmp_path, algo, sac_loss, compile):
     assert (run / "checkpoint.pt").is_file()
     assert any((run / "logs").rglob("*.csv"))
     assert load_demonstrations(run / "demos").batch_size[0] == 8 * 50  # cached demos, valid
+    # the best-evaluated policy is kept beside the final one, at the first best evaluation
+    with open(run / "eval.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    best = max(rows, key=lambda r: float(r["return_mean"]))  # max() keeps the first of ties
+    meta = json.loads((run / "best_policy.json").read_text())
+    assert meta["frames"] == int(best["env_frames"])
+    assert meta["return_mean"] == pytest.approx(float(best["return_mean"]), abs=1e-4)
+    assert "own reward" in meta["selected_by"]
+    assert (run / "best_cvae.json").is_file() == (algo == "lapal")
+    assert json.loads((run / "policy.json").read_text())["frames"] == summary["env_frames"]
 
 
 def test_example_rejects_unknown_options(tmp_path):

@@ -136,9 +136,12 @@ def test_transfer_script_end_to_end(tmp_path):
     ]
     proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "run.name=src")
     assert proc.returncode == 0, proc.stderr[-3000:]
+    # transfer the source run's best-evaluated policy (best_policy.*, best_cvae.*)
+    best = json.loads((tmp_path / "src" / "best_policy.json").read_text())
     proc = _run(
         str(ROOT / "examples" / "transfer.py"),
         f"source_run={tmp_path / 'src'}",
+        "source_policy=best",
         "env=ArmReach-3",
         *(f"+env.kwargs.{k}={json.dumps(v).replace(' ', '')}" for k, v in TARGET.items()),
         f"demos_path={tmp_path / 'target_demos'}",
@@ -151,6 +154,8 @@ def test_transfer_script_end_to_end(tmp_path):
     out = tmp_path / "src" / "transfer" / "armreach-3"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["cvae_iterations"] == 50  # the source run's budget by default
+    assert summary["source_policy"] == "best"
+    assert summary["source_policy_at_frames"] == best["frames"]
     assert summary["target_env_kwargs"] == TARGET
     for name in ("table.md", "transfer.png", "target_cvae.pt", "target_cvae.json"):
         assert (out / name).is_file(), name

@@ -11,6 +11,7 @@ defaults:
   - _self_
 
 source_run: ''
+source_policy: final
 demos_path: null
 num_demos: 64
 episodes: 16

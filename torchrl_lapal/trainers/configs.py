@@ -551,6 +551,11 @@ class TransferConfig(_Checks):
     """``examples/transfer.py``: a latent policy behind a new robot's decoder."""
 
     source_run: str = option("", "finished examples/lapal_sac.py run folder (policy.*, cvae.*)")
+    source_policy: str = option(
+        "final",
+        "final: the run's last policy (policy.*, cvae.*); best: its best-evaluated one "
+        "(best_policy.*, best_cvae.*), chosen with the source env's own reward",
+    )
     demos_path: str | None = option(
         None, "target demonstrations folder, loaded if it exists, else written"
     )
@@ -570,6 +575,7 @@ class TransferConfig(_Checks):
         if not self.source_run:
             raise ValueError("source_run=<a finished examples/lapal_sac.py run folder> is required")
         self.positive("num_demos", "episodes", "threads")
+        self.choice("source_policy", ("final", "best"))
 
 
 # ---- Hydra glue --------------------------------------------------------------------------

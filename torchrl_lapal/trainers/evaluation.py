@@ -195,6 +195,23 @@ class EvalCurve:
         # replaced whole, with a digest file: a kill never empties it, a change is detected
         write_verified_text(self.path, "\n".join(lines) + "\n")
 
+    def last_is_best(self) -> bool:
+        """Whether the latest evaluation's mean return beats every earlier one (ties do not).
+
+        Examples:
+            >>> curve = EvalCurve("/dev/null", expert_return=None, random_return=None)
+            >>> curve.rows = [(0, 1.0, 0.0), (100, 3.0, 0.0)]
+            >>> curve.last_is_best()
+            True
+            >>> curve.rows.append((200, 3.0, 0.0))
+            >>> curve.last_is_best()
+            False
+        """
+        if not self.rows:
+            return False
+        *earlier, (_, last, _) = self.rows
+        return all(last > mean for _, mean, _ in earlier)
+
     def restore(self, up_to_frames: int) -> None:
         """Reloads this curve's rows (wall times, success rates) up to ``up_to_frames`` from its CSV.
 
