@@ -208,12 +208,17 @@ def largest_drop(curves: list[dict], budget: int) -> dict[str, list[float]]:
         inside = [value for frames, value in points if 0 < frames <= budget]
         if not inside:  # no evaluation to judge between frame 0 and the budget
             continue
-        best, drop = inside[0], 0.0
-        for value in inside:
-            best = max(best, value)
-            drop = max(drop, best - value)
-        out.setdefault(algo, []).append(drop)
+        out.setdefault(algo, []).append(_fall_below_running_best(inside))
     return out
+
+
+def _fall_below_running_best(values: list[float]) -> float:
+    """The largest ``best so far - value`` over ``values`` (0 for a non-decreasing list)."""
+    best, drop = values[0], 0.0
+    for value in values:
+        best = max(best, value)
+        drop = max(drop, best - value)
+    return drop
 
 
 def drop_after_reaching(
@@ -230,12 +235,7 @@ def drop_after_reaching(
     for (algo, seed), points in _seeds_reaching(curves, budget).items():
         inside = [value for frames, value in points if 0 < frames <= budget]
         reached = next((i for i, value in enumerate(inside) if value >= level), None)
-        drop: float | None = None
-        if reached is not None:
-            best, drop = inside[reached], 0.0
-            for value in inside[reached:]:
-                best = max(best, value)
-                drop = max(drop, best - value)
+        drop = None if reached is None else _fall_below_running_best(inside[reached:])
         out.setdefault(algo, []).append((seed, drop))
     return out
 

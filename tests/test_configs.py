@@ -127,13 +127,16 @@ TINY = [
 ]
 
 
+def bash_blocks(page: Path) -> list[str]:
+    """The contents of the ```bash blocks of a Markdown page."""
+    return re.findall(r"```bash\n(.*?)```", page.read_text(), flags=re.S)
+
+
 def readme_commands() -> list[str]:
     """Lines starting ``python examples/`` in the README's ```bash blocks."""
-    text = (ROOT / "README.md").read_text()
-    blocks = re.findall(r"```bash\n(.*?)```", text, flags=re.S)
     return [
         line.strip()
-        for b in blocks
+        for b in bash_blocks(ROOT / "README.md")
         for line in b.splitlines()
         if line.strip().startswith("python examples/")
     ]
@@ -238,7 +241,7 @@ def benchmark_harness_commands() -> list[tuple[str, str]]:
     out = []
     pages = [*(ROOT / "benchmarks").rglob("README.md"), *(ROOT / "docs").glob("*.md")]
     for page in sorted(pages):
-        for block in re.findall(r"```bash\n(.*?)```", page.read_text(), flags=re.S):
+        for block in bash_blocks(page):
             for line in block.replace("\\\n", " ").splitlines():
                 if "benchmarks/imitation.py run" in line:
                     out.append((str(page.relative_to(ROOT)), " ".join(line.split())))
