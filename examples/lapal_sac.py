@@ -99,6 +99,7 @@ def build_options(cfg: LapalSACConfig) -> dict:
         "consistency_weight": aware.consistency_weight,
         "disc_lr": disc.lr,
         "disc_every_frames": disc.every_frames,
+        "disc_lr_decay_frames": cfg.collector.total_frames if disc.lr_decay else None,
         "reward_form": disc.reward_form,
         "gradient_penalty": disc.gradient_penalty,
         "spectral_norm": disc.spectral_norm,
@@ -177,7 +178,13 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
     demo_env = make_base_env(
         env_name, num_envs=cfg.demos.num if batched else 1, seed=cfg.seed + 1000, **env_kw
     )
-    expert = make_expert_policy(env_name, demo_env, cfg.env.expert_path, noise_std=cfg.demos.noise)
+    expert = make_expert_policy(
+        env_name,
+        demo_env,
+        cfg.env.expert_path,
+        noise_std=cfg.demos.noise,
+        env_kwargs=env_kw["env_kwargs"],
+    )
     action_spec = demo_env.action_spec
     demos, _ = load_or_collect_demonstrations(
         cfg.demos.path or run / "demos",
@@ -196,7 +203,11 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
     eval_base = make_base_env(
         env_name, num_envs=cfg.eval.episodes if batched else 1, seed=cfg.seed + 2000, **env_kw
     )
-    eval_kw = {"num_episodes": cfg.eval.episodes, "max_steps": max_steps}
+    eval_kw = {
+        "num_episodes": cfg.eval.episodes,
+        "max_steps": max_steps,
+        "seed": cfg.seed + 2000 if cfg.eval.same_episodes else None,
+    }
     if ckpt is not None:  # the first run's references, so resumed rows stay comparable
         references = ckpt["expert_return"], ckpt["random_return"]
     else:

@@ -38,9 +38,11 @@ from torchrl_lapal.data import (
     collect_demonstrations,
     episode_returns,
     load_policy,
+    policy_metadata,
     save_demonstrations,
 )
 from torchrl_lapal.envs import env_folder_name, make_base_env, make_success_fn
+from torchrl_lapal.trainers import check_policy_env
 from torchrl_lapal.trainers.configs import DemosScriptConfig, hydra_main, to_dict
 
 FIXED_HORIZON_KWARGS = {"terminate_when_unhealthy": False}
@@ -73,6 +75,7 @@ def main(cfg: DemosScriptConfig) -> dict:
     if (out / "demonstrations.json").is_file():
         raise FileExistsError(f"{out} already holds demonstrations; pass another out_dir")
     env_kwargs = {**default_env_kwargs(name), **cfg.env.kwargs}
+    check_policy_env(policy_metadata(expert_path), name, env_kwargs, what=str(expert_path))
     expert = load_policy(expert_path)
     env = make_base_env(name, num_envs=cfg.num_envs, seed=cfg.seed, env_kwargs=env_kwargs)
     demos = collect_demonstrations(env, expert, cfg.num, max_steps=cfg.env.max_episode_steps)

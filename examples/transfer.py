@@ -102,7 +102,7 @@ def main(cfg: TransferConfig) -> dict:
     # ---- target demonstrations (collected from the target expert if absent) -----------
     demo_env = target_env(cfg.num_demos if batched else 1, cfg.seed + 1000)
     expert_path = cfg.env.expert_path or _expert(target)
-    expert = make_expert_policy(target_name, demo_env, expert_path)
+    expert = make_expert_policy(target_name, demo_env, expert_path, env_kwargs=env_kwargs)
     demos_dir = Path(cfg.demos_path or Path("demos") / target)
     demos, _ = load_or_collect_demonstrations(
         demos_dir,

@@ -333,3 +333,53 @@ def test_step_ablation_writes_its_table(tmp_path):
     assert [r["variant"] for r in rows] == ["current", "all_undone"]
     assert all(float(r["updates_per_s_median"]) > 0 for r in rows)
     assert "`all_undone`" in (tmp_path / "ablation.md").read_text()
+
+
+def test_default_job_report_judges_each_variant_against_the_goal(tmp_path):
+    """``benchmarks/default_job.py report``: final >= 0.9 on 3 seeds, no fall > 0.1 after 0.8."""
+    import csv
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from default_job import VARIANTS, main
+
+    frames = (0, 10_000, 20_000, 30_000)
+    seeds = {
+        "defaults": [[0.5, 0.85, 0.95, 0.93], [0.5, 0.9, 0.92, 0.91], [0.4, 0.7, 0.9, 0.95]],
+        "gp10": [[0.5, 0.85, 0.7, 0.95], [0.5, 0.9, 0.92, 0.91], [0.4, 0.8, 0.9, 0.95]],
+        "gp1": [[0.5, 0.85, 0.95, 0.93]],  # meets the goal on one seed only: "so far"
+    }
+    assert set(seeds) <= set(VARIANTS)
+    for name, curves in seeds.items():
+        out = tmp_path / name
+        out.mkdir()
+        with open(out / "curves.csv", "w", newline="") as f:
+            w = csv.DictWriter(
+                f, fieldnames=["env", "algo", "seed", "env_frames", "normalized_return"]
+            )
+            w.writeheader()
+            for seed, values in enumerate(curves):
+                for fr, v in zip(frames, values, strict=True):
+                    w.writerow(
+                        {
+                            "env": "ArmReach-10",
+                            "algo": "lapal",
+                            "seed": seed,
+                            "env_frames": fr,
+                            "normalized_return": v,
+                        }
+                    )
+        with open(out / "results.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["algo", "seed", "wall_s"])
+            w.writeheader()
+            w.writerows({"algo": "lapal", "seed": s, "wall_s": 200 + s} for s in range(len(curves)))
+    main(["report", "--out", str(tmp_path)])
+    rows = {
+        r.split(" | ")[0].strip("| "): r
+        for r in (tmp_path / "table.md").read_text().splitlines()
+        if r.startswith("| ")
+    }
+    assert rows["defaults"].endswith("| yes |")  # every seed ends >= 0.9, no fall after 0.8
+    assert rows["gp10"].endswith("| no |") and "| 0.150, 0.010, 0.000 |" in rows["gp10"]
+    assert rows["gp1"].endswith("| so far |")
+    assert "| 200-202 |" in rows["defaults"]
+    assert (tmp_path / "curves.png").stat().st_size > 1000

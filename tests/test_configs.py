@@ -104,6 +104,23 @@ def test_flat_config_reads_grouped_and_flat_run_folders_alike():
     assert json.loads(json.dumps(to_dict(ExpertConfig())))["sac"]["cells"] == [256, 256]
 
 
+def test_a_resumed_run_older_than_an_option_keeps_its_own_behaviour():
+    """A run saved before ``eval.same_episodes`` existed resumes with it off, unless told."""
+    from torchrl_lapal.trainers.configs import resume_config
+
+    saved = to_dict(LapalSACConfig(seed=3))
+    del saved["eval"]["same_episodes"]  # the saved config of a run that predates the option
+    assert (
+        resume_config(LapalSACConfig, saved, LapalSACConfig(), safe=()).eval.same_episodes is False
+    )
+    new = to_dict(LapalSACConfig(seed=3))
+    assert resume_config(LapalSACConfig, new, LapalSACConfig(), safe=()).eval.same_episodes is True
+    asked = LapalSACConfig()
+    asked.eval.same_episodes = False  # changing the protocol of a run that has one is refused
+    with pytest.raises(ValueError, match=r"eval\.same_episodes \(the run has True, now False\)"):
+        resume_config(LapalSACConfig, new, asked, safe=())
+
+
 # ---- the README's commands ------------------------------------------------------------------
 
 #: Appended to every README command: a tiny budget (later overrides win in Hydra).

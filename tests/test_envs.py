@@ -42,3 +42,28 @@ def test_vector_env_drops_info_but_keeps_the_final_observation():
     np.testing.assert_allclose(lean["next", "observation"][0, 2].numpy(), final, atol=1e-4)
     assert not torch.allclose(lean["next", "observation"][:, 2], lean["observation"][:, 3])
     torch.testing.assert_close(lean["next", "observation"][:, 1], lean["observation"][:, 2])
+
+
+@pytest.mark.parametrize("name", ["ArmReach-10", "HalfCheetah-v5"])
+def test_a_seeded_evaluation_replays_the_same_episodes(name):
+    """``evaluate_episodes(seed=...)``: same seed, same episodes; unseeded, the next draws."""
+    if name.startswith("HalfCheetah"):
+        pytest.importorskip("mujoco")
+    from torchrl.envs import StepCounter, TransformedEnv
+
+    from torchrl_lapal.trainers import evaluate_episodes
+
+    env = TransformedEnv(
+        make_base_env(name, num_envs=4 if "Arm" in name else 1, seed=5), StepCounter()
+    )
+
+    def zero(td):
+        return td.set("action", env.action_spec.zero())
+
+    kw = {"num_episodes": 4, "max_steps": 30}
+    first = evaluate_episodes(env, zero, seed=7, **kw).returns
+    assert len(set(first.tolist())) == 4  # four different episodes
+    again = evaluate_episodes(env, zero, seed=7, **kw).returns
+    torch.testing.assert_close(again, first, rtol=0, atol=0)
+    drawn = evaluate_episodes(env, zero, **kw).returns
+    assert not torch.equal(drawn, first)

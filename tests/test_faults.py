@@ -213,6 +213,31 @@ def test_an_unused_expert_path_is_refused():
         EnvConfig(name="ArmReach", expert_path="x")
 
 
+def test_an_expert_trained_on_another_env_or_gain_is_refused(tmp_path):
+    """The expert's recorded env and env keywords must be the run's (horizon may differ)."""
+    from torchrl.data import Bounded
+
+    from torchrl_lapal.data import save_policy
+    from torchrl_lapal.modules.sac import make_sac_actor
+    from torchrl_lapal.trainers import make_expert_policy
+
+    actor = make_sac_actor(46, Bounded(-1, 1, shape=(8,)), num_cells=(8,))
+    meta = {"env": "Door-Sawyer-v0", "env_kwargs": {"arm_kp": 3.0}}
+    save_policy(actor, tmp_path / "expert", observation_dim=46, num_cells=(8,), metadata=meta)
+    path = str(tmp_path / "expert")
+    ok = make_expert_policy("Door-Sawyer-v0", None, path, env_kwargs={"arm_kp": 3.0, "horizon": 20})
+    assert type(ok).__name__ == "ProbabilisticActor"  # loaded: same env, same gain
+    with pytest.raises(ValueError, match=r"env\.kwargs\.arm_kp=3\.0, this run has it unset"):
+        make_expert_policy("Door-Sawyer-v0", None, path, env_kwargs={"horizon": 20})
+    with pytest.raises(ValueError, match=r"arm_kp=3\.0, this run has it=0\.03"):
+        make_expert_policy("Door-Sawyer-v0", None, path, env_kwargs={"arm_kp": 0.03})
+    with pytest.raises(ValueError, match=r"trained on 'Door-Sawyer-v0', not on 'Door-Panda-v0'"):
+        make_expert_policy("Door-Panda-v0", None, path, env_kwargs={"arm_kp": 3.0})
+    # A policy saved without env metadata (older files, hand-made experts) still loads.
+    save_policy(actor, tmp_path / "bare", observation_dim=46, num_cells=(8,))
+    make_expert_policy("Door-Panda-v0", None, str(tmp_path / "bare"), env_kwargs={})
+
+
 # ---- kills at chosen points, then resume ------------------------------------------------------
 
 

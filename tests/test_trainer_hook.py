@@ -71,6 +71,39 @@ def test_schedule_counts_updates_per_frames():
     assert fresh.num_updates == 4
 
 
+def test_learning_rate_decays_linearly_with_the_frames_each_update_is_due_at():
+    """``lr_decay_frames``: every group's rate falls from its initial value to 0."""
+    disc = Discriminator(OBS, N, num_cells=(8,))
+    groups = [{"params": list(disc.parameters()), "lr": 1e-3}]
+    updater = AdversarialRewardUpdater(
+        DiscriminatorLoss(disc),
+        torch.optim.Adam(groups),
+        _expert_buffer(),
+        DiscriminatorReward(disc),
+        update_every_frames=10,
+        lr_decay_frames=40,
+    )
+    batch = TensorDict(
+        {"observation": torch.randn(32, OBS), "action": torch.rand(32, N)}, batch_size=[32]
+    )
+    rates, moved = [], []
+    for frames in (10, 20, 30, 40, 50):
+        before = [p.detach().clone() for p in disc.parameters()]
+        updater.maybe_update(batch, frames)
+        rates.append(updater.optimizer.param_groups[0]["lr"])
+        moved.append(any(not torch.equal(a, b) for a, b in zip(before, disc.parameters())))
+    assert rates == pytest.approx([7.5e-4, 5e-4, 2.5e-4, 0.0, 0.0])
+    assert moved == [True, True, True, False, False]  # a zero rate leaves the weights alone
+    with pytest.raises(ValueError, match="lr_decay_frames must be >= 1"):
+        AdversarialRewardUpdater(
+            DiscriminatorLoss(disc),
+            torch.optim.Adam(disc.parameters()),
+            _expert_buffer(),
+            DiscriminatorReward(disc),
+            lr_decay_frames=0,
+        )
+
+
 @pytest.mark.parametrize("loss_class", [SACLoss, FastSACLoss])
 def test_hook_runs_inside_torchrl_sac_trainer(loss_class):
     torch.manual_seed(0)

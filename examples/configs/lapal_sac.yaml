@@ -43,6 +43,7 @@ cvae:
 discriminator:
   lr: 0.0003
   every_frames: 4
+  lr_decay: false
   reward_form: log_d
   gradient_penalty: 0.0
   spectral_norm: false
@@ -65,6 +66,7 @@ task_aware:
 eval:
   every_frames: 5000
   episodes: 32
+  same_episodes: true
 compute:
   compile: auto
   compile_mode: null

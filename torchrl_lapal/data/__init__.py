@@ -19,7 +19,13 @@ from torchrl_lapal.data.demonstrations import (
 )
 from torchrl_lapal.data.finite import MAX_ABS, NonFiniteError, check_finite, find_non_finite
 from torchrl_lapal.data.memmap import UnsafeFolderError, load_tensor_folder
-from torchrl_lapal.data.policies import load_cvae, load_policy, save_cvae, save_policy
+from torchrl_lapal.data.policies import (
+    load_cvae,
+    load_policy,
+    policy_metadata,
+    save_cvae,
+    save_policy,
+)
 from torchrl_lapal.data.replay_io import load_replay_buffer, restore_replay, save_replay_buffer
 from torchrl_lapal.data.run_folder import RunFolderError, RunLock, claim_run_folder
 from torchrl_lapal.data.sampling import UniformStorageSampler
@@ -47,6 +53,7 @@ __all__ = [
     "load_policy",
     "load_replay_buffer",
     "load_tensor_folder",
+    "policy_metadata",
     "read_verified_text",
     "restore_replay",
     "save_checkpoint",

@@ -14,7 +14,7 @@ from torchrl_lapal.data.checkpoints import load_checkpoint
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.sac import make_sac_actor
 
-__all__ = ["load_cvae", "load_policy", "save_cvae", "save_policy"]
+__all__ = ["load_cvae", "load_policy", "policy_metadata", "save_cvae", "save_policy"]
 
 
 def save_policy(
@@ -58,11 +58,10 @@ def load_policy(path: str | Path) -> ProbabilisticActor:
     saved policy (``experts/halfcheetah`` holds ``expert.pt``/``expert.json``).
     """
     path = _policy_stem(Path(path))
-    meta_file, weights = path.with_suffix(".json"), path.with_suffix(".pt")
-    for f in (meta_file, weights):
-        if not f.is_file():
-            raise FileNotFoundError(f"expert policy file {f} not found")
-    info = json.loads(meta_file.read_text())
+    weights = path.with_suffix(".pt")
+    info = policy_metadata(path)
+    if not weights.is_file():
+        raise FileNotFoundError(f"expert policy file {weights} not found")
     low = torch.tensor(info["action_low"])
     high = torch.tensor(info["action_high"])
     actor = make_sac_actor(
@@ -70,6 +69,17 @@ def load_policy(path: str | Path) -> ProbabilisticActor:
     )
     actor.load_state_dict(load_checkpoint(weights, what="policy weights"))
     return actor
+
+
+def policy_metadata(path: str | Path) -> dict:
+    """The ``<path>.json`` metadata of a policy saved by :func:`save_policy` (``path`` as in :func:`load_policy`)."""
+    meta_file = _policy_stem(Path(path)).with_suffix(".json")
+    if not meta_file.is_file():
+        raise FileNotFoundError(f"expert policy file {meta_file} not found")
+    info = json.loads(meta_file.read_text())
+    if not isinstance(info, dict):
+        raise ValueError(f"{meta_file} must hold a JSON object (the policy's metadata)")
+    return info
 
 
 def _policy_stem(path: Path) -> Path:

@@ -76,6 +76,10 @@ class AdversarialRewardUpdater(CompiledStep):
         expert_action_key (NestedKey, optional): Defaults to ``"action"``.
         max_grad_norm (float, optional): gradient-norm clip (authors: 10). Defaults to ``10.0``.
         max_updates_per_call (int, optional): cap on updates per call. Defaults to ``1``.
+        lr_decay_frames (int, optional): the optimiser's learning rates fall linearly from
+            their initial values to 0 at this many env frames (each update runs at the
+            rate of the frames it is due at); ``None`` keeps them constant. Defaults to
+            ``None``.
         compile (bool or str, optional): run each discriminator update (the loss terms,
             ``torch.func.grad_and_value``, gradient clipping and Adam) as one
             ``torch.compile``\\d function, like :class:`~torchrl_lapal.trainers.SACUpdater`'s
@@ -144,6 +148,7 @@ class AdversarialRewardUpdater(CompiledStep):
         expert_action_key: NestedKey = "action",
         max_grad_norm: float | None = 10.0,
         max_updates_per_call: int = 1,
+        lr_decay_frames: int | None = None,
         compile: bool | str = False,
         compile_mode: str | None = None,
         cpp_wrapper: bool | None = None,
@@ -155,6 +160,11 @@ class AdversarialRewardUpdater(CompiledStep):
             raise ValueError(f"compile must be True, False or 'auto', got {compile!r}")
         if update_every_frames < 1:
             raise ValueError(f"update_every_frames must be >= 1, got {update_every_frames}")
+        if lr_decay_frames is not None and lr_decay_frames < 1:
+            raise ValueError(f"lr_decay_frames must be >= 1 or None, got {lr_decay_frames}")
+        self.lr_decay_frames = lr_decay_frames
+        #: The optimiser groups' initial learning rates, which ``lr_decay_frames`` scales.
+        self.initial_lrs = [float(g["lr"]) for g in optimizer.param_groups]
         self.loss = loss
         self.optimizer = optimizer
         self.expert_buffer = expert_buffer
@@ -297,8 +307,16 @@ class AdversarialRewardUpdater(CompiledStep):
         due = frames // self.update_every_frames - self.num_updates
         n = min(max(due, 0), self.max_updates_per_call)
         for _ in range(n):
+            if self.lr_decay_frames is not None:  # at the frames this update is due at
+                due_at = (self.num_updates + 1) * self.update_every_frames
+                self.set_lr_scale(max(0.0, 1.0 - due_at / self.lr_decay_frames))
             self.update(agent_batch)
         return n
+
+    def set_lr_scale(self, scale: float) -> None:
+        """Sets every optimiser group's learning rate to ``scale`` times its initial one."""
+        for group, lr in zip(self.optimizer.param_groups, self.initial_lrs, strict=True):
+            group["lr"] = lr * scale
 
     def relabel(self, batch: TensorDictBase) -> TensorDictBase:
         """Writes the current discriminator's reward into ``batch``."""

@@ -17,7 +17,7 @@ from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import SACLoss
 
 from torchrl_lapal.data.demonstrations import TRANSITION_KEYS
-from torchrl_lapal.data.policies import load_policy
+from torchrl_lapal.data.policies import load_policy, policy_metadata
 from torchrl_lapal.data.sampling import UniformStorageSampler
 from torchrl_lapal.envs.arm_reach import ArmReachEnv, ArmReachExpert
 from torchrl_lapal.envs.factory import is_arm_reach
@@ -41,6 +41,7 @@ __all__ = [
     "TaskAwareLAPAL",
     "build_imitation",
     "check_mode",
+    "check_policy_env",
     "get_algorithm",
     "make_adversarial_updater",
     "make_expert_policy",
@@ -49,9 +50,23 @@ __all__ = [
 
 
 def make_expert_policy(
-    env_name: str, base_env: EnvBase, expert_path: str | None = None, *, noise_std: float = 0.0
+    env_name: str,
+    base_env: EnvBase,
+    expert_path: str | None = None,
+    *,
+    noise_std: float = 0.0,
+    env_kwargs: dict | None = None,
 ) -> TensorDictModule:
-    """The expert: analytic IK for ``ArmReach`` (task-space noise ``noise_std``), else a policy file."""
+    """The expert: analytic IK for ``ArmReach`` (task-space noise ``noise_std``), else a policy file.
+
+    A policy file whose metadata records the env it was trained on (``env``, and
+    ``env_kwargs`` as :func:`~torchrl_lapal.data.save_policy` writes them for
+    ``examples/train_expert.py``) must match the env it is used in: ``ValueError``
+    for another env id, or, when ``env_kwargs`` is given, for a recorded env
+    keyword whose value differs or is left unset (an expert trained with
+    ``arm_kp=3.0`` driving an arm at the default gain). Keywords the expert does
+    not record (``horizon`` in the tests) may be set freely.
+    """
     if is_arm_reach(env_name):
         assert isinstance(base_env, ArmReachEnv)
         net = ArmReachExpert(
@@ -65,7 +80,40 @@ def make_expert_policy(
         raise ValueError(
             f"env {env_name!r} has no built-in expert: pass env.expert_path=<file saved by save_policy> (expert_path= in Python)"
         )
+    check_policy_env(policy_metadata(expert_path), env_name, env_kwargs, what=str(expert_path))
     return load_policy(expert_path)
+
+
+def check_policy_env(
+    info: dict, env_name: str, env_kwargs: dict | None = None, *, what: str = "policy"
+) -> None:
+    """Raises ``ValueError`` if a saved policy's recorded env (see :func:`make_expert_policy`) is not this one.
+
+    Examples:
+        >>> check_policy_env({"env": "Door-Sawyer-v0", "env_kwargs": {"arm_kp": 3.0}},
+        ...                  "Door-Sawyer-v0", {"arm_kp": 3.0, "horizon": 20})
+        >>> check_policy_env({"env": "Door-Sawyer-v0", "env_kwargs": {"arm_kp": 3.0}},
+        ...                  "Door-Sawyer-v0", {}, what="experts/door-sawyer")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: expert experts/door-sawyer was trained with env.kwargs.arm_kp=3.0, this run has it unset ...
+    """
+    recorded = info.get("env")
+    if recorded is not None and recorded != env_name:
+        raise ValueError(
+            f"expert {what} was trained on {recorded!r}, not on {env_name!r}: pass the "
+            f"expert of {env_name} (env.expert_path=...)"
+        )
+    if env_kwargs is None or not isinstance(info.get("env_kwargs"), dict):
+        return
+    for key, value in info["env_kwargs"].items():
+        if key not in env_kwargs or env_kwargs[key] != value:
+            now = f"={env_kwargs[key]!r}" if key in env_kwargs else " unset (the env's default)"
+            raise ValueError(
+                f"expert {what} was trained with env.kwargs.{key}={value!r}, this run has it"
+                f"{now}: its actions would drive a different env. Set env.kwargs.{key}={value!r} "
+                "(the env preset does) or train an expert for this setting"
+            )
 
 
 #: The two LAPAL modes: frozen CVAE, or encoder and decoder trained inside the game.
@@ -133,6 +181,7 @@ def make_adversarial_updater(
     batch_size: int = 256,
     gradient_penalty: float = 0.0,
     max_updates_per_call: int = 1,
+    lr_decay_frames: int | None = None,
     device: str | torch.device = "cpu",
     compile: bool | str = False,
     compile_mode: str | None = None,
@@ -221,6 +270,7 @@ def make_adversarial_updater(
         update_every_frames=update_every_frames,
         agent_action_key=reward_action_key,
         max_updates_per_call=max_updates_per_call,
+        lr_decay_frames=lr_decay_frames,
         compile=compile,
         compile_mode=compile_mode,
         cpp_wrapper=cpp_wrapper,
@@ -397,6 +447,7 @@ def build_imitation(
     consistency_weight: float = 1.0,
     disc_lr: float = 3e-4,
     disc_every_frames: int = 4,
+    disc_lr_decay_frames: int | None = None,
     reward_form: str = "log_d",
     gradient_penalty: float = 0.0,
     spectral_norm: bool = False,
@@ -435,7 +486,7 @@ def build_imitation(
         compile_discriminator: the discriminator update's own setting (default: ``compile``).
         cvae_state: a trained CVAE's ``state_dict`` (of ``cvae_cells``, ``latent_dim``):
             used as is instead of pre-training one.
-        The others are ``examples/lapal_sac.py``'s options (``disc_lr`` is ``discriminator.lr``, ``cvae_iterations`` is ``cvae.iterations``, ...).
+        The others are ``examples/lapal_sac.py``'s options (``disc_lr`` is ``discriminator.lr``, ``cvae_iterations`` is ``cvae.iterations``, ``disc_lr_decay_frames`` is ``collector.total_frames`` with ``discriminator.lr_decay=true``, ...).
 
     Examples:
         >>> from torchrl_lapal.data import collect_demonstrations
@@ -534,6 +585,7 @@ def build_imitation(
         gradient_penalty=gradient_penalty,
         # Called once per SAC update: enough updates per call to keep up at low UTD.
         max_updates_per_call=max(1, math.ceil(1 / (utd * disc_every_frames))),
+        lr_decay_frames=disc_lr_decay_frames,
         device=device,
         compile=disc_compile,
         compile_mode=compile_mode,

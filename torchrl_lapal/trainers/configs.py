@@ -275,6 +275,9 @@ class DiscriminatorConfig(_Checks):
     _group = "discriminator"
     lr: float = option(3e-4, "discriminator learning rate (paper: 3e-5 over 6M frames)")
     every_frames: int = option(4, "env frames per discriminator update (paper: 256)")
+    lr_decay: bool = option(
+        False, "decay the learning rate linearly to 0 at collector.total_frames (paper: constant)"
+    )
     reward_form: str = option(
         "log_d", "log_d (log D, authors' configs), gail (-log(1-D)) or airl (logit)"
     )
@@ -333,6 +336,11 @@ class EvalConfig(_Checks):
     _group = "eval"
     every_frames: int = option(5_000, "env frames between evaluations")
     episodes: int = option(32, "deterministic episodes per evaluation")
+    same_episodes: bool = option(
+        True,
+        "replay the same episodes (starts, goals) at every evaluation: the eval env is "
+        "re-seeded before each, so a curve's changes are the policy's, not the draw's",
+    )
 
     def __post_init__(self) -> None:
         self.positive("every_frames", "episodes")
@@ -778,6 +786,11 @@ def grouped_config(saved: dict, cls: type) -> dict:
     return out
 
 
+#: The value an option takes when a resumed run's saved config predates the option: the
+#: behaviour that run had (its curve stays one protocol), unless the command line sets it.
+PREDATING_VALUES: dict[str, Any] = {"eval.same_episodes": False}
+
+
 def resume_config(cls: type, saved: dict, current: Any, *, safe: Collection[str]) -> Any:
     """The config a resumed run continues with: its saved config, plus the safe changes.
 
@@ -785,7 +798,8 @@ def resume_config(cls: type, saved: dict, current: Any, *, safe: Collection[str]
     current value; an option whose current value is the schema's default takes the
     saved value (it was not given on the command line: the run keeps its own); any other
     difference from the saved value is refused, by name, with both values. Options the
-    saved file lacks keep their current value.
+    saved file lacks keep their current value, or, not given now, the value of
+    :data:`PREDATING_VALUES` where it lists them.
 
     Raises:
         ValueError: listing every refused option and the options that may change.
@@ -809,7 +823,9 @@ def resume_config(cls: type, saved: dict, current: Any, *, safe: Collection[str]
     default = _leaves(OmegaConf.to_container(OmegaConf.structured(cls)))  # type: ignore[arg-type]
     merged, refused = {}, []
     for key, value in now.items():
-        if key in safe or key not in then or value == then[key]:
+        if key not in then and key in PREDATING_VALUES and value == default.get(key):
+            merged[key] = PREDATING_VALUES[key]  # the run began before the option existed
+        elif key in safe or key not in then or value == then[key]:
             merged[key] = value
         elif value == default.get(key):
             merged[key] = then[key]  # not given now: the run's own value

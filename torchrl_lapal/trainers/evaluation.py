@@ -72,12 +72,16 @@ def evaluate_episodes(
     max_steps: int = 1000,
     reward_key=("next", "reward"),
     success_fn: SuccessFn | None = None,
+    seed: int | None = None,
 ) -> EpisodeStats:
     """Undiscounted returns of ``num_episodes`` deterministic episodes, and their successes.
 
     Batched envs run their sub-envs in parallel; each episode counts up to its first done.
     ``success_fn`` (for example :func:`torchrl_lapal.envs.door_opened`) maps next
     observations to a per-step success flag; an episode succeeds if any of its steps does.
+    ``seed`` re-seeds ``env`` first, so calls with the same seed replay the same episodes
+    (initial states, goals): evaluations of a policy at different times then differ by
+    the policy only.
 
     Examples:
         >>> from torchrl_lapal.envs import ArmReachEnv
@@ -89,6 +93,8 @@ def evaluate_episodes(
     """
     if num_episodes < 1:
         raise ValueError(f"num_episodes must be >= 1, got {num_episodes}")
+    if seed is not None:
+        env.set_seed(seed)
     returns: list[torch.Tensor] = []
     successes: list[torch.Tensor] = []
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -116,6 +122,7 @@ def evaluate_policy(
     num_episodes: int,
     max_steps: int = 1000,
     reward_key=("next", "reward"),
+    seed: int | None = None,
 ) -> tuple[float, float]:
     """Mean and std of the undiscounted return over ``num_episodes`` deterministic episodes.
 
@@ -129,7 +136,12 @@ def evaluate_policy(
         True
     """
     stats = evaluate_episodes(
-        env, policy, num_episodes=num_episodes, max_steps=max_steps, reward_key=reward_key
+        env,
+        policy,
+        num_episodes=num_episodes,
+        max_steps=max_steps,
+        reward_key=reward_key,
+        seed=seed,
     )
     return stats.mean, stats.std
 

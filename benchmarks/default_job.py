@@ -1,0 +1,230 @@
+"""Variants of the default job (task-agnostic LAPAL on ArmReach-10): which settings converge.
+
+Usage::
+
+    # each variant: benchmarks/imitation.py run into benchmarks/default_job/<variant>/
+    python benchmarks/default_job.py run --variants defaults gp10 --seeds 0 1 2 --algos lapal gail
+    python benchmarks/default_job.py report        # table.md and curves.png over every variant run
+
+A variant is a named list of ``examples/lapal_sac.py`` overrides on top of the default
+job (:data:`VARIANTS`); ``run`` hands each one to the imitation harness
+(``benchmarks/imitation.py run --env ArmReach-10 ...``), one run at a time unless
+``--jobs`` says otherwise, so each variant folder has the harness's ``results.csv`` and
+``curves.csv`` and reruns skip finished runs. ``report`` judges every variant against
+the default job's goal: a final normalized return of at least ``--goal`` (0.9) on each
+seed and no fall of more than ``--max-drop`` (0.1) below the running best after a seed
+first reaches ``--level`` (0.8).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from imitation import (
+    at_budget,
+    drop_after_reaching,
+    read_csv,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "default_job"
+
+#: name -> (overrides of examples/lapal_sac.py on top of its defaults, what the variant changes).
+VARIANTS: dict[str, tuple[list[str], str]] = {
+    "defaults": ([], "the default job as it ships"),
+    "gp10": (["discriminator.gradient_penalty=10"], "discriminator gradient penalty 10"),
+    "gp1": (["discriminator.gradient_penalty=1"], "discriminator gradient penalty 1"),
+    "disc_every16": (["discriminator.every_frames=16"], "a discriminator update every 16 frames"),
+    "disc_lr3e-5": (["discriminator.lr=3e-5"], "discriminator learning rate 3e-5"),
+    "disc_lr_decay": (
+        ["discriminator.lr_decay=true"],
+        "discriminator learning rate decayed linearly to 0 at the last frame",
+    ),
+    "airl": (["discriminator.reward_form=airl"], "reward = the discriminator's logit"),
+    "gail_reward": (["discriminator.reward_form=gail"], "reward = -log(1 - D)"),
+    "spectral": (["discriminator.spectral_norm=true"], "spectral norm on the discriminator"),
+    "demos256": (["demos.num=256"], "256 demonstrations instead of 64"),
+    "frames60k": (["collector.total_frames=60000"], "60k env frames instead of 30k"),
+}
+
+
+def overrides(name: str) -> list[str]:
+    if name not in VARIANTS:
+        raise SystemExit(f"unknown variant {name!r}; known: {', '.join(VARIANTS)}")
+    return VARIANTS[name][0]
+
+
+def frames_of(name: str) -> int:
+    """The variant's ``collector.total_frames`` (30k, the default job's, unless it sets one)."""
+    for o in overrides(name):
+        if o.startswith("collector.total_frames="):
+            return int(o.split("=", 1)[1])
+    return 30_000
+
+
+def cmd_run(args) -> None:
+    for name in args.variants:
+        cmd = [
+            sys.executable,
+            str(ROOT / "benchmarks" / "imitation.py"),
+            "run",
+            "--env",
+            "ArmReach-10",
+            "--algos",
+            *args.algos,
+            "--seeds",
+            *map(str, args.seeds),
+            "--frames",
+            str(frames_of(name)),
+            "--eval-every",
+            "5000",
+            "--jobs",
+            str(args.jobs),
+            "--threads",
+            str(args.threads),
+            "--out",
+            str(args.out / name),
+            *overrides(name),
+        ]
+        print("$", " ".join(cmd[1:]), flush=True)
+        subprocess.run(cmd, check=True, cwd=ROOT)
+
+
+def judge(curves: list[dict], budget: int, args) -> dict[str, dict]:
+    """Per algo: finals per seed, drops after reaching ``args.level`` and the verdict."""
+    out = {}
+    finals = at_budget(curves, budget)
+    for algo, pairs in drop_after_reaching(curves, budget, args.level).items():
+        f = finals.get(algo, [])
+        drops = [d for _, d in pairs]
+        meets = (
+            len(f) > 0
+            and min(f) >= args.goal
+            and all(d is not None and d <= args.max_drop for d in drops)
+        )
+        out[algo] = {"finals": f, "drops": drops, "meets": meets}
+    return out
+
+
+def _cell(values: list[float | None]) -> str:
+    return ", ".join("never" if v is None else f"{v:.3f}" for v in values)
+
+
+def cmd_report(args) -> None:
+    rows, plotted = [], []
+    for name in VARIANTS:
+        folder = args.out / name
+        if not (folder / "curves.csv").is_file():
+            continue
+        curves = read_csv(folder / "curves.csv")
+        results = read_csv(folder / "results.csv")
+        walls = {r["algo"]: [] for r in results}
+        for r in results:
+            walls[r["algo"]].append(float(r["wall_s"]))
+        for algo, j in sorted(judge(curves, frames_of(name), args).items(), reverse=True):
+            f = j["finals"]
+            mean = f"{statistics.mean(f):.3f} ± {statistics.pstdev(f):.3f}" if f else "-"
+            w = walls.get(algo, [])
+            rows.append(
+                f"| {name} | {VARIANTS[name][1]} | {algo} | {len(f)} | {_cell(f)} | {mean} "
+                f"| {_cell(j['drops'])} | {min(w):.0f}-{max(w):.0f} | "
+                + ("yes" if j["meets"] and len(f) >= 3 else "no" if not j["meets"] else "so far")
+                + " |"
+            )
+        plotted.append((name, curves))
+    if not rows:
+        raise SystemExit(f"no variant has run yet under {args.out}")
+    lines = [
+        "| variant | change | algo | seeds | final normalized return per seed | mean ± std "
+        f"| drop after first reaching {args.level}, per seed | wall time per run (s) "
+        f"| meets the goal |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        f"Goal: final normalized return >= {args.goal} on every seed (3 seeds) and no fall of "
+        f"more than {args.max_drop} below the running best after the seed first reaches "
+        f"{args.level}; 'never': the seed did not reach {args.level}; 'so far': met by fewer "
+        "than 3 seeds.",
+        "",
+    ]
+    (args.out / "table.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    plot(args.out / "curves.png", plotted)
+
+
+def plot(path: Path, plotted: list[tuple[str, list[dict]]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = min(4, len(plotted))
+    nrows = -(-len(plotted) // cols)
+    fig, axes = plt.subplots(
+        nrows, cols, figsize=(3.2 * cols, 2.6 * nrows), dpi=100, squeeze=False, sharey=True
+    )
+    for ax, (name, curves) in zip(axes.flat, plotted):
+        for algo in sorted({c["algo"] for c in curves}, reverse=True):
+            seeds = sorted({c["seed"] for c in curves if c["algo"] == algo})
+            for i, seed in enumerate(seeds):
+                pts = sorted(
+                    (int(c["env_frames"]), float(c["normalized_return"]))
+                    for c in curves
+                    if c["algo"] == algo and c["seed"] == seed
+                )
+                ax.plot(
+                    [p[0] for p in pts],
+                    [p[1] for p in pts],
+                    color="C0" if algo == "lapal" else "C1",
+                    alpha=0.8,
+                    lw=1,
+                    label=algo if i == 0 else None,
+                )
+        ax.axhline(0.9, color="k", ls=":", lw=0.8)
+        ax.axhline(1.0, color="k", ls="--", lw=0.8)
+        ax.set_title(name, fontsize=9)
+        ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    for ax in list(axes.flat)[len(plotted) :]:
+        ax.set_visible(False)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("normalized return")
+    fig.supxlabel("env frames (one line per seed; dotted: 0.9, dashed: expert)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run variants with the imitation harness")
+    r.add_argument("--variants", nargs="+", required=True, choices=sorted(VARIANTS))
+    r.add_argument("--algos", nargs="+", default=["lapal"])
+    r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    r.add_argument("--jobs", type=int, default=1)
+    r.add_argument("--threads", type=int, default=1)
+    r.add_argument("--out", type=Path, default=OUT)
+    q = sub.add_parser("report", help="table.md and curves.png over the variants run")
+    q.add_argument("--out", type=Path, default=OUT)
+    q.add_argument("--goal", type=float, default=0.9)
+    q.add_argument("--level", type=float, default=0.8)
+    q.add_argument("--max-drop", type=float, default=0.1)
+    return p
+
+
+def main(argv=None) -> None:
+    args = parser().parse_args(argv)
+    {"run": cmd_run, "report": cmd_report}[args.cmd](args)
+
+
+if __name__ == "__main__":
+    main()
