@@ -93,7 +93,7 @@ def test_bad_values_are_refused_with_the_option_named():
 
 def test_flat_config_reads_grouped_and_flat_run_folders_alike():
     grouped = flat_config(to_dict(LapalSACConfig()))
-    for key, value in (("cvae_iterations", 4000), ("disc_every_frames", 4), ("exp_name", None)):
+    for key, value in (("cvae_iterations", 4000), ("disc_every_frames", 16), ("exp_name", None)):
         assert grouped[key] == value
     old = {"env": "HalfCheetah-v5", "env_kwargs": '{"a": 1}', "cvae_iterations": 7}
     assert flat_config(old) == {

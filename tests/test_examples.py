@@ -214,13 +214,14 @@ def test_example_logs_to_wandb_offline(tmp_path):
 
 @pytest.mark.slow
 def test_lapal_learns_arm_reach(tmp_path):
-    """Behaviour, not wiring: 8k env frames of the default LAPAL set-up on ArmReach-10.
+    """Behaviour, not wiring: 12k env frames of the default LAPAL set-up on ArmReach-10.
 
-    Pilot runs reached 0.75-0.78 normalized return after 5k frames; the bound leaves room
-    for seed noise while a broken pipeline (about 0.1-0.4: untrained or random policy) fails.
+    The default job's seeds reached 0.72-0.81 normalized return after 10k frames
+    (benchmarks/default_job); the bound leaves room for seed noise while a broken pipeline
+    (about 0.1-0.4: untrained or random policy) fails.
     """
     proc = _script(
-        "collector.total_frames=8000",
+        "collector.total_frames=12000",
         "eval.every_frames=4000",
         "run.progress=false",
         f"run.dir={tmp_path}",

@@ -109,6 +109,9 @@ run = build_imitation(
     actor_cells=(64, 64),
     critic_cells=(64, 64),
     discriminator_cells=(64, 64),
+    # A 6k-frame run: a discriminator update every 4 frames learns faster at the start
+    # (the default, 16, is the 30k-frame default job's steadier choice).
+    disc_every_frames=4,
     buffer_size=20_000,
     compile=False,
     progress=False,

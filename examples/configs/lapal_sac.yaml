@@ -42,7 +42,7 @@ cvae:
   lr: 0.0003
 discriminator:
   lr: 0.0003
-  every_frames: 4
+  every_frames: 16
   lr_decay: false
   reward_form: log_d
   gradient_penalty: 0.0

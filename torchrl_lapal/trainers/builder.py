@@ -446,7 +446,7 @@ def build_imitation(
     encoder_lr: float | None = None,
     consistency_weight: float = 1.0,
     disc_lr: float = 3e-4,
-    disc_every_frames: int = 4,
+    disc_every_frames: int = 16,
     disc_lr_decay_frames: int | None = None,
     reward_form: str = "log_d",
     gradient_penalty: float = 0.0,

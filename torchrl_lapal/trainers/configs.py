@@ -274,7 +274,7 @@ class CVAEConfig(_Checks):
 class DiscriminatorConfig(_Checks):
     _group = "discriminator"
     lr: float = option(3e-4, "discriminator learning rate (paper: 3e-5 over 6M frames)")
-    every_frames: int = option(4, "env frames per discriminator update (paper: 256)")
+    every_frames: int = option(16, "env frames per discriminator update (paper: 256)")
     lr_decay: bool = option(
         False, "decay the learning rate linearly to 0 at collector.total_frames (paper: constant)"
     )
