@@ -3,7 +3,7 @@
 Usage::
 
     # each variant: benchmarks/imitation.py run into benchmarks/default_job/<variant>/
-    python benchmarks/default_job.py run --variants defaults gp10 --seeds 0 1 2 --algos lapal gail
+    python benchmarks/default_job.py run --variants every16 every4 --seeds 0 1 2 --algos lapal gail
     python benchmarks/default_job.py report        # table.md and curves.png over every variant run
 
 A variant is a named list of ``examples/lapal_sac.py`` overrides on top of the default
@@ -36,20 +36,21 @@ OUT = ROOT / "benchmarks" / "default_job"
 
 #: name -> (overrides of examples/lapal_sac.py on top of its defaults, what the variant changes).
 VARIANTS: dict[str, tuple[list[str], str]] = {
-    "defaults": ([], "the default job as it ships"),
-    "gp10": (["discriminator.gradient_penalty=10"], "discriminator gradient penalty 10"),
-    "gp1": (["discriminator.gradient_penalty=1"], "discriminator gradient penalty 1"),
-    "disc_every16": (["discriminator.every_frames=16"], "a discriminator update every 16 frames"),
-    "disc_lr3e-5": (["discriminator.lr=3e-5"], "discriminator learning rate 3e-5"),
-    "disc_lr_decay": (
-        ["discriminator.lr_decay=true"],
-        "discriminator learning rate decayed linearly to 0 at the last frame",
+    "every16": (["discriminator.every_frames=16"], "the default job: a D update every 16 frames"),
+    "every4": (["discriminator.every_frames=4"], "a D update every 4 frames"),
+    "every4_demos256": (
+        ["discriminator.every_frames=4", "demos.num=256"],
+        "every 4 frames, 256 demonstrations instead of 64",
     ),
-    "airl": (["discriminator.reward_form=airl"], "reward = the discriminator's logit"),
-    "gail_reward": (["discriminator.reward_form=gail"], "reward = -log(1 - D)"),
-    "spectral": (["discriminator.spectral_norm=true"], "spectral norm on the discriminator"),
-    "demos256": (["demos.num=256"], "256 demonstrations instead of 64"),
-    "frames60k": (["collector.total_frames=60000"], "60k env frames instead of 30k"),
+    "gp10": (["discriminator.gradient_penalty=10"], "every 16 frames, gradient penalty 10"),
+    "lr_decay": (
+        ["discriminator.lr_decay=true"],
+        "every 16 frames, D learning rate decayed linearly to 0 at the last frame",
+    ),
+    "disc_lr1e-4": (["discriminator.lr=1e-4"], "every 16 frames, D learning rate 1e-4"),
+    "airl": (["discriminator.reward_form=airl"], "every 16 frames, reward = D's logit"),
+    "demos256": (["demos.num=256"], "every 16 frames, 256 demonstrations"),
+    "frames60k": (["collector.total_frames=60000"], "every 16 frames, 60k env frames"),
 }
 
 
@@ -126,7 +127,8 @@ def cmd_report(args) -> None:
         walls = {r["algo"]: [] for r in results}
         for r in results:
             walls[r["algo"]].append(float(r["wall_s"]))
-        for algo, j in sorted(judge(curves, frames_of(name), args).items(), reverse=True):
+        last = max(int(c["env_frames"]) for c in curves)  # the runs' final evaluation
+        for algo, j in sorted(judge(curves, last, args).items(), reverse=True):
             f = j["finals"]
             mean = f"{statistics.mean(f):.3f} ± {statistics.pstdev(f):.3f}" if f else "-"
             w = walls.get(algo, [])

@@ -342,11 +342,11 @@ def test_default_job_report_judges_each_variant_against_the_goal(tmp_path):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from default_job import VARIANTS, main
 
-    frames = (0, 10_000, 20_000, 30_000)
+    frames = (0, 10_016, 20_032, 30_016)  # the last evaluation comes just past 30k frames
     seeds = {
-        "defaults": [[0.5, 0.85, 0.95, 0.93], [0.5, 0.9, 0.92, 0.91], [0.4, 0.7, 0.9, 0.95]],
-        "gp10": [[0.5, 0.85, 0.7, 0.95], [0.5, 0.9, 0.92, 0.91], [0.4, 0.8, 0.9, 0.95]],
-        "gp1": [[0.5, 0.85, 0.95, 0.93]],  # meets the goal on one seed only: "so far"
+        "every16": [[0.5, 0.85, 0.95, 0.93], [0.5, 0.9, 0.92, 0.91], [0.4, 0.7, 0.9, 0.95]],
+        "every4": [[0.5, 0.85, 0.7, 0.95], [0.5, 0.9, 0.92, 0.91], [0.4, 0.8, 0.9, 0.95]],
+        "gp10": [[0.5, 0.85, 0.95, 0.93]],  # meets the goal on one seed only: "so far"
     }
     assert set(seeds) <= set(VARIANTS)
     for name, curves in seeds.items():
@@ -378,8 +378,8 @@ def test_default_job_report_judges_each_variant_against_the_goal(tmp_path):
         for r in (tmp_path / "table.md").read_text().splitlines()
         if r.startswith("| ")
     }
-    assert rows["defaults"].endswith("| yes |")  # every seed ends >= 0.9, no fall after 0.8
-    assert rows["gp10"].endswith("| no |") and "| 0.150, 0.010, 0.000 |" in rows["gp10"]
-    assert rows["gp1"].endswith("| so far |")
-    assert "| 200-202 |" in rows["defaults"]
+    assert rows["every16"].endswith("| yes |")  # every seed ends >= 0.9, no fall after 0.8
+    assert rows["every4"].endswith("| no |") and "| 0.150, 0.010, 0.000 |" in rows["every4"]
+    assert rows["gp10"].endswith("| so far |")
+    assert "| 200-202 |" in rows["every16"]
     assert (tmp_path / "curves.png").stat().st_size > 1000
