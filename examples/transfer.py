@@ -137,12 +137,14 @@ def main(cfg: TransferConfig) -> dict:
         cvae_lr=cfg.cvae.lr,
         batch_size=cfg.cvae.batch_size,
         seed=cfg.seed,
+        target_init=cfg.target_init,
         progress=cfg.progress,
     )
     result.settings.update(
         {
             "source_run": str(source),
             "source_policy": cfg.source_policy,
+            "target_init": cfg.target_init,
             "source_policy_at_frames": source_policy_meta.get("frames"),
             "source_env": source_meta.get("env"),
             "target_env": target_name,

@@ -99,6 +99,26 @@ def test_report_files_and_verdicts(setup, tmp_path):
     assert (tmp_path / "transfer.png").stat().st_size > 1000
 
 
+def test_a_target_cvae_started_from_the_source_keeps_its_weights_and_the_target_bounds(setup):
+    """``target_init="source"``: fine-tuning starts from the source CVAE's weights."""
+    _, target_expert, target_demos, source_cvae, actor = setup
+    args = (actor, source_cvae, target_demos, lambda: _env(TARGET), target_expert)
+    kw = {"episodes": 8, "max_steps": 50, "cvae_iterations": 1, "cvae_lr": 1e-12, "seed": 0}
+    result = transfer_latent_policy(*args, target_init="source", progress=False, **kw)
+    target = result.target_cvae.state_dict()
+    for key, value in source_cvae.state_dict().items():
+        if key not in ("action_loc", "action_scale"):  # one step at lr 1e-12: the source's
+            torch.testing.assert_close(target[key], value, rtol=0, atol=1e-8)
+    # the same decoder behind the same latent policy: transferred plays like source_direct
+    torch.testing.assert_close(
+        result.rows["transferred"].returns, result.rows["source_direct"].returns, rtol=0, atol=1e-4
+    )
+    scratch = transfer_latent_policy(*args, target_init="scratch", progress=False, **kw)
+    assert not torch.equal(scratch.target_cvae.decoder[0].weight, source_cvae.decoder[0].weight)
+    with pytest.raises(ValueError, match="target_init must be 'scratch' or 'source'"):
+        transfer_latent_policy(*args, target_init="copy", **kw)
+
+
 def test_mismatched_state_layout_is_refused(setup):
     _, target_expert, target_demos, _, actor = setup
     wrong = ActionCVAE(5, 3, latent_dim=2, num_cells=(8,))

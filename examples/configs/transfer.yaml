@@ -14,6 +14,7 @@ source_run: ''
 source_policy: final
 demos_path: null
 num_demos: 64
+target_init: scratch
 episodes: 16
 seed: 0
 threads: 2

@@ -568,6 +568,11 @@ class TransferConfig(_Checks):
         None, "target demonstrations folder, loaded if it exists, else written"
     )
     num_demos: int = option(64, "target demonstration episodes (paper: 64)")
+    target_init: str = option(
+        "scratch",
+        "scratch: train the target CVAE from a fresh start (paper, Section 4.4); source: "
+        "fine-tune a copy of the source CVAE on the target demos",
+    )
     episodes: int = option(16, "deterministic evaluation episodes per row (paper: 16)")
     seed: int = option(0, "seed of the trainings, the target env and the demos")
     threads: int = option(2, "torch CPU threads")
@@ -584,6 +589,7 @@ class TransferConfig(_Checks):
             raise ValueError("source_run=<a finished examples/lapal_sac.py run folder> is required")
         self.positive("num_demos", "episodes", "threads")
         self.choice("source_policy", ("final", "best"))
+        self.choice("target_init", ("scratch", "source"))
 
 
 # ---- Hydra glue --------------------------------------------------------------------------

@@ -340,6 +340,7 @@ def transfer_latent_policy(
     cvae_lr: float = 3e-4,
     batch_size: int = 256,
     seed: int = 0,
+    target_init: str = "scratch",
     progress: bool = True,
 ) -> TransferResult:
     """Trains the target CVAE and the behaviour-cloning control, then evaluates every row.
@@ -360,7 +361,15 @@ def transfer_latent_policy(
         cvae_iterations, cvae_beta, cvae_lr, batch_size: the target CVAE's training, which
             the behaviour-cloning control gets too (iterations, batch, learning rate).
         seed: torch seed of the two trainings and of the prior control's draws.
+        target_init: ``"scratch"``: the target CVAE starts from a fresh initialisation
+            (the paper's Section 4.4: a new encoder-decoder trained on the target demos);
+            ``"source"``: it starts from the source CVAE's weights and is fine-tuned on
+            the target demos (the abstract's "fine-tuning the action encoder-decoder"),
+            which may keep the latent actions' meaning closer to the source's. The
+            target's own action bounds are kept either way.
     """
+    if target_init not in ("scratch", "source"):
+        raise ValueError(f"target_init must be 'scratch' or 'source', got {target_init!r}")
     obs_dim = target_demos["observation"].shape[-1]
     if obs_dim != source_cvae.observation_dim:
         raise ValueError(
@@ -384,6 +393,10 @@ def transfer_latent_policy(
         action_high=high,
         latent_bound=source_cvae.latent_bound,
     )
+    if target_init == "source":  # every weight of the source; the target's action bounds
+        bounds = ("action_loc", "action_scale")
+        weights = {k: v for k, v in source_cvae.state_dict().items() if k not in bounds}
+        target_cvae.load_state_dict(weights, strict=False)
     cvae_metrics = train_cvae(
         target_cvae,
         target_demos,
