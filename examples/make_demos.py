@@ -75,20 +75,18 @@ def main(cfg: DemosScriptConfig) -> dict:
     if (out / "demonstrations.json").is_file():
         raise FileExistsError(f"{out} already holds demonstrations; pass another out_dir")
     env_kwargs = {**default_env_kwargs(name), **cfg.env.kwargs}
-    check_policy_env(policy_metadata(expert_path), name, env_kwargs, what=str(expert_path))
-    expert = load_policy(expert_path)
+    expert_info = policy_metadata(expert_path)
+    check_policy_env(expert_info, name, env_kwargs, what=str(expert_path))
+    expert = load_policy(expert_path, info=expert_info)
     env = make_base_env(name, num_envs=cfg.num_envs, seed=cfg.seed, env_kwargs=env_kwargs)
     demos = collect_demonstrations(env, expert, cfg.num, max_steps=cfg.env.max_episode_steps)
     returns = episode_returns(demos)
     lengths = torch.bincount(demos["episode"].reshape(-1))
-    expert_info_file = (
-        expert_path / "expert.json" if expert_path.is_dir() else expert_path.with_suffix(".json")
-    )
     metadata = {
         "env": name,
         "env_kwargs": env_kwargs,
         "expert": str(expert_path),
-        "expert_metadata": json.loads(expert_info_file.read_text()),
+        "expert_metadata": expert_info,
         "seed": cfg.seed,
         "num_episodes": cfg.num,
         "episode_length_min": int(lengths.min()),

@@ -51,6 +51,7 @@ from torchrl_lapal.data import (
     load_cvae,
     load_or_collect_demonstrations,
     load_policy,
+    policy_metadata,
     save_cvae,
 )
 from torchrl_lapal.envs import (
@@ -81,10 +82,10 @@ def main(cfg: TransferConfig) -> dict:
     target_name = cfg.env.name
     target = env_folder_name(target_name)
     out = Path(cfg.out_dir or source / "transfer" / target)
-    latent_policy = load_policy(source / f"{prefix}policy")
+    source_policy_meta = policy_metadata(source / f"{prefix}policy")
+    latent_policy = load_policy(source / f"{prefix}policy", info=source_policy_meta)
     source_cvae = load_cvae(source / f"{prefix}cvae").requires_grad_(False)
     source_meta = json.loads((source / f"{prefix}cvae.json").read_text())
-    source_policy_meta = json.loads((source / f"{prefix}policy.json").read_text())
     source_config = flat_config(json.loads((source / "config.json").read_text()))
     env_kwargs = dict(cfg.env.kwargs)
     batched = is_arm_reach(target_name)  # ArmReach runs its episodes as one batch

@@ -22,6 +22,7 @@ def test_cvae_reconstructs_arm_reach_expert_actions(arm_demos):
     assert z.abs().max() < cvae.latent_bound  # inside the latent policy's support
 
 
+@pytest.mark.slow  # two 1500-iteration CVAE trainings (about 11 s)
 def test_cvae_latent_dimension_one_is_not_enough(arm_demos):
     """A 1-D latent cannot hold a 2-D expert subspace: the bound above is not trivially met."""
     cvae = ActionCVAE(26, 10, latent_dim=1, num_cells=(128, 128))

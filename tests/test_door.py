@@ -127,6 +127,7 @@ def test_success_is_the_open_door(panda):
     assert stats.success_rate == 0.0 and stats.returns.shape == (2,)
 
 
+@pytest.mark.slow  # about 45 s of robosuite; the scripts run on ArmReach by default
 def test_lapal_run_and_transfer_on_door(tmp_path):
     """The Door ids through examples/lapal_sac.py and examples/transfer.py (tiny budgets)."""
     import json

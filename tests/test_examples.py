@@ -14,6 +14,7 @@ import torch
 from torchrl_lapal.data import load_demonstrations
 
 ROOT = Path(__file__).resolve().parents[1]
+SLOW = pytest.mark.slow  # long or covered elsewhere by default: python -m pytest -m slow
 TINY = [
     "env=ArmReach-4",
     "demos.num=8",
@@ -138,7 +139,9 @@ def test_example_runs_on_a_mujoco_env_given_an_expert_file(tmp_path):
     assert summary["env"] == "HalfCheetah-v5" and summary["env_frames"] >= 256
 
 
-@pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
+# The task-aware resume (its encoder and decoder optimisers restored) runs with -m slow;
+# tests/test_task_aware.py checks those state dicts in-process.
+@pytest.mark.parametrize("mode", ["task_agnostic", pytest.param("task_aware", marks=SLOW)])
 def test_example_resumes_from_its_checkpoint(tmp_path, mode):
     first = _run(tmp_path, f"mode={mode}")
     assert first.returncode == 0, first.stderr[-3000:]
@@ -184,10 +187,12 @@ def test_max_wall_s_stops_with_an_evaluation_and_a_summary(tmp_path):
 
 @pytest.mark.parametrize(
     ("args", "message"),
+    # One case runs by default; the other two are refused in-process as well
+    # (tests/test_configs.py, tests/test_builder.py) and run here with -m slow.
     [
-        (["mode=task_aware", "sac.loss=torchrl"], "needs sac.loss=fast"),
+        pytest.param(["mode=task_aware", "sac.loss=torchrl"], "needs sac.loss=fast", marks=SLOW),
         (["algo=gail", "mode=task_aware"], "mode applies to algo=lapal"),
-        (["mode=aware"], "mode must be one of"),
+        pytest.param(["mode=aware"], "mode must be one of", marks=SLOW),
     ],
 )
 def test_example_rejects_inconsistent_modes(tmp_path, args, message):

@@ -324,12 +324,8 @@ def test_a_worker_failure_surfaces_with_its_traceback(runtime, where):
 
 
 @needs_loopback
-@pytest.mark.parametrize(
-    "mode",
-    # The decoder push itself is checked above, in-process; the whole task-aware run
-    # (about 25 s) runs with -m slow.
-    ["task_agnostic", pytest.param("task_aware", marks=pytest.mark.slow)],
-)
+@pytest.mark.slow  # about 25 s each: the pushes and worker failures are checked above
+@pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
 def test_lapal_sac_with_two_ray_workers_reaches_its_budget(tmp_path, mode):
     cmd = [
         sys.executable,

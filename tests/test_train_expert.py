@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 
 from torchrl_lapal.data import load_demonstrations
@@ -60,35 +61,59 @@ def test_train_expert_writes_a_loadable_expert_and_resumes(tmp_path):
     assert [int(r.split(",")[0]) for r in rows[1:]] == [400, 800]
     assert json.loads((out / "expert.json").read_text())["training_frames"] == 800
     assert (out / "learning_curve.png").stat().st_size > 1000
-    # Demonstrations from that expert: one command, reproducible from the seed, validated on load.
-    demo_args = [
+
+
+def _untrained_expert(path: Path) -> Path:
+    """A HalfCheetah policy file as train_expert.py writes it (untrained: demos need no skill)."""
+    from torchrl.data import Bounded
+
+    from torchrl_lapal.data import save_policy
+    from torchrl_lapal.modules.sac import make_sac_actor
+
+    actor = make_sac_actor(17, Bounded(-1, 1, shape=(6,)), num_cells=(16, 16))
+    meta = {"env": "HalfCheetah-v5", "env_kwargs": {}}
+    return save_policy(
+        actor, path / "expert", observation_dim=17, num_cells=(16, 16), metadata=meta
+    )
+
+
+def _make_demos(tmp_path, out: Path, *args: str):
+    cmd = [
         sys.executable,
         str(ROOT / "examples" / "make_demos.py"),
         "env=HalfCheetah-v5",
-        f"env.expert_path={out / 'expert'}",
+        f"env.expert_path={tmp_path / 'expert' / 'expert'}",
         "num=3",
         "num_envs=2",
         "env.max_episode_steps=30",
+        f"out_dir={out}",
+        *args,
     ]
-    for name, seed in (("a", 5), ("b", 5), ("c", 6)):
-        made = subprocess.run(
-            [*demo_args, f"seed={seed}", f"out_dir={tmp_path / name}"],
-            capture_output=True,
-            text=True,
-            timeout=300,
-            cwd=ROOT,
-        )
-        assert made.returncode == 0, made.stderr[-3000:]
-    a, b, c = (load_demonstrations(tmp_path / n) for n in "abc")
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+
+
+def test_make_demos_writes_validated_demonstrations(tmp_path):
+    _untrained_expert(tmp_path / "expert")
+    made = _make_demos(tmp_path, tmp_path / "a", "seed=5")
+    assert made.returncode == 0, made.stderr[-3000:]
+    a = load_demonstrations(tmp_path / "a")
     assert a.batch_size[0] == 3 * 30 and int(a["episode"].max()) == 2
-    assert torch.equal(a["observation"], b["observation"]) and torch.equal(a["action"], b["action"])
-    assert not torch.equal(a["observation"], c["observation"])
     info = json.loads((tmp_path / "a" / "demonstrations.json").read_text())
     assert info["env_kwargs"] == {} and info["num_episodes"] == 3  # metadata sits at top level
-    again = subprocess.run(
-        [*demo_args, f"out_dir={tmp_path / 'a'}"], capture_output=True, text=True, cwd=ROOT
-    )
+    assert info["expert_metadata"]["env"] == "HalfCheetah-v5"
+    again = _make_demos(tmp_path, tmp_path / "a", "seed=5")
     assert again.returncode != 0 and "already holds" in again.stderr
+
+
+@pytest.mark.slow  # three more make_demos processes (about 15 s)
+def test_make_demos_is_reproducible_from_its_seed(tmp_path):
+    _untrained_expert(tmp_path / "expert")
+    for name, seed in (("a", 5), ("b", 5), ("c", 6)):
+        made = _make_demos(tmp_path, tmp_path / name, f"seed={seed}")
+        assert made.returncode == 0, made.stderr[-3000:]
+    a, b, c = (load_demonstrations(tmp_path / n) for n in "abc")
+    assert torch.equal(a["observation"], b["observation"]) and torch.equal(a["action"], b["action"])
+    assert not torch.equal(a["observation"], c["observation"])
 
 
 def test_fixed_horizon_kwargs_for_terminating_envs():

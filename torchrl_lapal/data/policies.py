@@ -51,15 +51,17 @@ def save_policy(
     return path
 
 
-def load_policy(path: str | Path) -> ProbabilisticActor:
+def load_policy(path: str | Path, *, info: dict | None = None) -> ProbabilisticActor:
     """Rebuilds a policy saved by :func:`save_policy` (``torch.load(weights_only=True)``).
 
     ``path`` is the stem of ``<path>.pt``/``<path>.json``, or a folder holding one
     saved policy (``experts/halfcheetah`` holds ``expert.pt``/``expert.json``).
+    ``info``: its metadata when the caller has read it already (:func:`policy_metadata`).
     """
     path = _policy_stem(Path(path))
     weights = path.with_suffix(".pt")
-    info = policy_metadata(path)
+    if info is None:
+        info = policy_metadata(path)
     if not weights.is_file():
         raise FileNotFoundError(f"expert policy file {weights} not found")
     low = torch.tensor(info["action_low"])

@@ -80,8 +80,9 @@ def make_expert_policy(
         raise ValueError(
             f"env {env_name!r} has no built-in expert: pass env.expert_path=<file saved by save_policy> (expert_path= in Python)"
         )
-    check_policy_env(policy_metadata(expert_path), env_name, env_kwargs, what=str(expert_path))
-    return load_policy(expert_path)
+    info = policy_metadata(expert_path)
+    check_policy_env(info, env_name, env_kwargs, what=str(expert_path))
+    return load_policy(expert_path, info=info)
 
 
 def check_policy_env(
