@@ -17,7 +17,8 @@ actions: what the latent action space allows). They are drawn dashed.
 ``run`` writes ``<out>/runs/<env>__<algo>__<seed>/`` (the example's run folders) and
 the tidy ``<out>/results.csv`` (one row per finished run: its ``summary.json``) and
 ``<out>/curves.csv`` (one row per evaluation: env, algo, seed, env_frames,
-return_mean, return_std, normalized_return). ``report`` reads only those two CSVs
+return_mean, return_std, normalized_return). ``report`` rewrites those two CSVs from
+``<out>/runs`` where it exists (a run resumed by hand counts), reads them
 and writes ``<out>/curves.png`` and ``<out>/table.md``; at each budget a run counts
 with its last evaluation at or before the budget, and runs that have not reached
 the budget yet are left out of that column (its ``n`` says how many seeds count).
@@ -256,6 +257,8 @@ def _mean_std(v: list[float]) -> str:
 
 
 def cmd_report(args) -> None:
+    if (args.out / "runs").is_dir():  # a run resumed by hand since the last `run` counts too
+        write_tidy(args.out)
     curves = read_csv(args.out / "curves.csv")
     results = read_csv(args.out / "results.csv")
     envs = sorted({c["env"] for c in curves})
