@@ -68,7 +68,8 @@ from torchrl_lapal.trainers.configs import (
     HOW_IT_COMPUTES,
     LapalSACConfig,
     hydra_main,
-    resume_config,
+    resumed_config,
+    save_run_config,
     to_dict,
 )
 from torchrl_lapal.utils import set_matmul_precision
@@ -127,12 +128,10 @@ RESUME_SAFE = (
 
 def main(cfg: LapalSACConfig) -> dict:
     t_start = time.time()
-    if cfg.run.resume and cfg.run.name:  # continue with the run's own options
-        saved = Path(cfg.run.dir) / cfg.run.name / "config.json"
-        if saved.is_file():
-            cfg = resume_config(
-                LapalSACConfig, json.loads(saved.read_text()), cfg, safe=RESUME_SAFE
-            )
+    if cfg.run.name:  # run.resume=true continues with the run's own options
+        cfg = resumed_config(
+            LapalSACConfig, Path(cfg.run.dir) / cfg.run.name, cfg, safe=RESUME_SAFE
+        )
     algorithm = get_algorithm(cfg.algo, cfg.mode)  # the one place the variant is decided
     label = algorithm.label
     if cfg.sac.env_reward:  # the oracle diagnostic: SAC on the env's reward
@@ -161,8 +160,7 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
 
     start_frames = ckpt["frames"] if ckpt is not None else 0
     run.mkdir(parents=True, exist_ok=True)
-    config_file = f"config.resume-{start_frames}.json" if ckpt is not None else "config.json"
-    (run / config_file).write_text(json.dumps(to_dict(cfg), indent=2))
+    save_run_config(run, cfg, resumed_at=start_frames if ckpt is not None else None)
     logger = make_logger(
         cfg.logger.backend, run, name, wandb_mode=cfg.logger.wandb_mode, config=to_dict(cfg)
     )

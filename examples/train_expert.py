@@ -74,8 +74,8 @@ from torchrl_lapal.trainers.configs import (
     HOW_IT_COMPUTES,
     ExpertConfig,
     hydra_main,
-    resume_config,
-    to_dict,
+    resumed_config,
+    save_run_config,
 )
 from torchrl_lapal.utils import set_matmul_precision
 from torchrl_lapal.viz import plot_learning_curve
@@ -107,10 +107,7 @@ RESUME_SAFE = (
 def main(cfg: ExpertConfig) -> dict:
     t_start = time.time()
     out = Path(cfg.run.out_dir or Path("experts") / env_folder_name(cfg.env.name))
-    if cfg.run.resume and (out / "config.json").is_file():  # continue with the run's options
-        cfg = resume_config(
-            ExpertConfig, json.loads((out / "config.json").read_text()), cfg, safe=RESUME_SAFE
-        )
+    cfg = resumed_config(ExpertConfig, out, cfg, safe=RESUME_SAFE)  # run.resume=true
     lock = claim_run_folder(out, resume=cfg.run.resume, overwrite=cfg.run.overwrite)
     try:
         return train(cfg, out, t_start)
@@ -127,9 +124,7 @@ def train(cfg: ExpertConfig, out: Path, t_start: float) -> dict:
     ckpt_path = out / "checkpoint.pt"
     ckpt = load_checkpoint(ckpt_path) if cfg.run.resume else None
     frames = ckpt["frames"] if ckpt is not None else 0
-    (out / ("config.json" if ckpt is None else f"config.resume-{frames}.json")).write_text(
-        json.dumps(to_dict(cfg), indent=2)
-    )
+    save_run_config(out, cfg, resumed_at=frames if ckpt is not None else None)
     env_kwargs = dict(cfg.env.kwargs)
     kw = {"device": cfg.device, "env_kwargs": env_kwargs}
     eval_env = make_base_env(env_name, seed=cfg.seed + 10_000, **kw)

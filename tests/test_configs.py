@@ -121,6 +121,25 @@ def test_a_resumed_run_older_than_an_option_keeps_its_own_behaviour():
         resume_config(LapalSACConfig, new, asked, safe=())
 
 
+def test_a_saved_run_config_is_what_a_resume_continues_with(tmp_path):
+    from torchrl_lapal.trainers.configs import resumed_config, save_run_config
+
+    first = LapalSACConfig(seed=3)
+    assert save_run_config(tmp_path, first).name == "config.json"
+    now = LapalSACConfig()
+    now.collector.total_frames = 60000  # a safe change; seed left at its default
+    assert resumed_config(LapalSACConfig, tmp_path, now, safe=()) is now  # no run.resume
+    now.run.name, now.run.resume = "run", True
+    safe = ("collector.total_frames", "run.name", "run.resume")
+    cfg = resumed_config(LapalSACConfig, tmp_path, now, safe=safe)
+    assert cfg.seed == 3 and cfg.collector.total_frames == 60000  # the run's own seed
+    assert resumed_config(LapalSACConfig, tmp_path / "none", now, safe=()) is now  # nothing saved
+    again = save_run_config(tmp_path, cfg, resumed_at=30016)
+    assert again.name == "config.resume-30016.json"  # the first session's file stays
+    assert json.loads((tmp_path / "config.json").read_text())["collector"]["total_frames"] == 30000
+    assert json.loads(again.read_text())["collector"]["total_frames"] == 60000
+
+
 # ---- the README's commands ------------------------------------------------------------------
 
 #: Appended to every README command: a tiny budget (later overrides win in Hydra).

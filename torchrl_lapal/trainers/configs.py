@@ -28,9 +28,11 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
+import json
 import typing
 from collections.abc import Collection
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 __all__ = [
@@ -62,6 +64,8 @@ __all__ = [
     "hydra_main",
     "register_configs",
     "resume_config",
+    "resumed_config",
+    "save_run_config",
     "to_dict",
 ]
 
@@ -730,8 +734,6 @@ def flat_config(config: dict) -> dict:
         >>> flat_config({"env": "Door-Panda-v0", "env_kwargs": "{}"})["env_kwargs"]
         {}
     """
-    import json
-
     out: dict[str, Any] = {}
     for key, value in config.items():
         if isinstance(value, dict) and key != "env_kwargs":
@@ -770,8 +772,6 @@ def grouped_config(saved: dict, cls: type) -> dict:
         >>> grouped["env"]["name"], grouped["sac"]["cells"]
         ('Door-Panda-v0', [64])
     """
-    import json
-
     if isinstance(saved.get("env"), dict):
         return saved
     hints = typing.get_type_hints(cls)
@@ -852,3 +852,30 @@ def resume_config(cls: type, saved: dict, current: Any, *, safe: Collection[str]
             node = node.setdefault(g, {})
         node[leaf] = value
     return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cls), tree))
+
+
+def resumed_config(cls: type, folder: str | Path, current: Any, *, safe: Collection[str]) -> Any:
+    """``current``, or the config of the run in ``folder`` that ``current`` resumes.
+
+    With ``current.run.resume`` set and a ``<folder>/config.json`` saved by
+    :func:`save_run_config`, this is :func:`resume_config` of the two (the run's own
+    options plus the ``safe`` changes; any other change refused by name). Otherwise
+    ``current`` itself: a fresh run, or a resume whose folder
+    :func:`~torchrl_lapal.data.claim_run_folder` will refuse for its missing checkpoint.
+    """
+    saved = Path(folder) / "config.json"
+    if not (current.run.resume and saved.is_file()):
+        return current
+    return resume_config(cls, json.loads(saved.read_text()), current, safe=safe)
+
+
+def save_run_config(folder: str | Path, cfg: Any, *, resumed_at: int | None = None) -> Path:
+    """Writes ``cfg`` to ``<folder>/config.json``, or ``config.resume-<frames>.json`` on a resume.
+
+    The first file is what :func:`resumed_config` reads back; each resume adds its own
+    file, so the options of every session of a run stay on record.
+    """
+    name = "config.json" if resumed_at is None else f"config.resume-{resumed_at}.json"
+    path = Path(folder) / name
+    path.write_text(json.dumps(to_dict(cfg), indent=2))
+    return path
