@@ -138,6 +138,8 @@ def test_a_saved_run_config_is_what_a_resume_continues_with(tmp_path):
     assert again.name == "config.resume-30016.json"  # the first session's file stays
     assert json.loads((tmp_path / "config.json").read_text())["collector"]["total_frames"] == 30000
     assert json.loads(again.read_text())["collector"]["total_frames"] == 60000
+    third = save_run_config(tmp_path, cfg, resumed_at=30016)  # resumed from that frame again
+    assert third.name == "config.resume-30016.2.json" and again.is_file()
 
 
 # ---- the README's commands ------------------------------------------------------------------

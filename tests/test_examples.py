@@ -139,9 +139,9 @@ def test_example_runs_on_a_mujoco_env_given_an_expert_file(tmp_path):
     assert summary["env"] == "HalfCheetah-v5" and summary["env_frames"] >= 256
 
 
-# The task-aware resume (its encoder and decoder optimisers restored) runs with -m slow;
-# tests/test_task_aware.py checks those state dicts in-process.
-@pytest.mark.parametrize("mode", ["task_agnostic", pytest.param("task_aware", marks=SLOW)])
+# The task-agnostic resume runs with -m slow: tests/test_faults.py resumes a killed
+# task-agnostic run by default. The task-aware one is the default task-aware script run.
+@pytest.mark.parametrize("mode", [pytest.param("task_agnostic", marks=SLOW), "task_aware"])
 def test_example_resumes_from_its_checkpoint(tmp_path, mode):
     first = _run(tmp_path, f"mode={mode}")
     assert first.returncode == 0, first.stderr[-3000:]

@@ -162,21 +162,21 @@ def _listening_addresses(pids: set[int]) -> set[str]:
 
 
 def _collection(actor, transform, *, workers=2, total_frames=256, decoder_of=None, sync_every=10):
-    from torchrl_lapal.trainers.distributed import make_ray_collector
+    """The Ray collection of a ``collector`` config group: the path the example scripts take."""
+    from torchrl_lapal.trainers.configs import CollectorConfig
+    from torchrl_lapal.trainers.loop import collector_from_config
 
-    factories = [
-        EnvFactory(ENV, num_envs=2, seed=s, transform=transform) for s in worker_seeds(0, workers)
-    ]
-    return make_ray_collector(
-        factories,
-        actor,
-        frames=0,
-        total_frames=total_frames,
+    cfg = CollectorConfig(
+        backend="ray",
+        ray_workers=workers,
+        ray_decoder_sync_every=sync_every,
+        num_envs=2,
         frames_per_batch=32,
         init_random_frames=0,
-        resumed=False,
-        options=RayOptions(workers=workers, decoder_sync_every=sync_every),
-        decoder_of=decoder_of,
+        total_frames=total_frames,
+    )
+    return collector_from_config(
+        cfg, ENV, actor, seed=0, frames=0, resumed=False, transform=transform, decoder_of=decoder_of
     )
 
 
@@ -324,7 +324,7 @@ def test_a_worker_failure_surfaces_with_its_traceback(runtime, where):
 
 
 @needs_loopback
-@pytest.mark.slow  # about 25 s each: the pushes and worker failures are checked above
+@pytest.mark.slow  # about 25 s each: collector_from_config, pushes, failures are checked above
 @pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
 def test_lapal_sac_with_two_ray_workers_reaches_its_budget(tmp_path, mode):
     cmd = [
@@ -350,7 +350,7 @@ def test_lapal_sac_with_two_ray_workers_reaches_its_budget(tmp_path, mode):
 
 
 @needs_loopback
-@pytest.mark.slow  # the same collector_from_config path as lapal_sac.py's, about 20 s
+@pytest.mark.slow  # about 20 s; the collector_from_config path is checked above
 def test_train_expert_with_two_ray_workers_reaches_its_budget(tmp_path):
     from test_train_expert import _expert_script
 

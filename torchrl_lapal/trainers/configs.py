@@ -873,9 +873,16 @@ def save_run_config(folder: str | Path, cfg: Any, *, resumed_at: int | None = No
     """Writes ``cfg`` to ``<folder>/config.json``, or ``config.resume-<frames>.json`` on a resume.
 
     The first file is what :func:`resumed_config` reads back; each resume adds its own
-    file, so the options of every session of a run stay on record.
+    file, never replacing an earlier one (a second resume from the same frame writes
+    ``config.resume-<frames>.2.json``), so the options of every session stay on record.
     """
-    name = "config.json" if resumed_at is None else f"config.resume-{resumed_at}.json"
-    path = Path(folder) / name
+    folder = Path(folder)
+    if resumed_at is None:
+        path = folder / "config.json"
+    else:
+        path, n = folder / f"config.resume-{resumed_at}.json", 1
+        while path.exists():
+            n += 1
+            path = folder / f"config.resume-{resumed_at}.{n}.json"
     path.write_text(json.dumps(to_dict(cfg), indent=2))
     return path
