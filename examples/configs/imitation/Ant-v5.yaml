@@ -1,9 +1,9 @@
 # @package _global_
 # LAPAL / GAIL on Ant-v5 (env=Ant-v5 of examples/lapal_sac.py).
-# The authors' regime and CVAE budget (100k iterations, KL weight 1e-3). Measured with 10k
-# iterations (benchmarks/mujoco/ant): task-agnostic LAPAL 0.803 ± 0.109 at 400k frames (2
-# seeds); 100k is the authors' value and lifted HalfCheetah from 0.23 to 0.94, and is not
-# measured on Ant yet. Fixed 1000-step episodes, as the demonstrations have.
+# The authors' regime and CVAE budget (100k iterations, KL weight 1e-3): task-agnostic LAPAL
+# 1.040 at 1M frames (1 seed, benchmarks/mujoco/ant_1m). With 10k iterations
+# (benchmarks/mujoco/ant): 0.803 ± 0.109 at 400k frames (2 seeds). Fixed 1000-step
+# episodes, as the demonstrations have.
 defaults:
   - _authors_regime
   - _self_
