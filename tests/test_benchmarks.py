@@ -125,6 +125,9 @@ def test_tidy_results_count_a_resumed_runs_whole_wall_time(tmp_path):
     walls = {r["run"]: r["wall_s"] for r in results}
     assert walls == {"E__lapal__0": 900.0, "E__gail__0": 100.0}  # older summaries: wall_s
     assert sorted(c["algo"] for c in curves) == ["gail", "lapal"]
+    (tmp_path / "runs" / "E__gail__0" / "eval.csv").unlink()  # a summary with no curve
+    results, curves = write_tidy(tmp_path)
+    assert len(results) == 2 and [c["algo"] for c in curves] == ["lapal"]
 
 
 def test_largest_drop_measures_falls_below_the_running_best():
