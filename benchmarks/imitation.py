@@ -376,7 +376,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument(
         "overrides", nargs="*", help="group.key=value overrides for examples/lapal_sac.py"
     )
-    q = sub.add_parser("report", help="figure and table from <out>/curves.csv")
+    q = sub.add_parser("report", help="figure and table of <out>/runs (via its tidy CSVs)")
     q.add_argument("--out", type=Path, required=True)
     q.add_argument("--budgets", type=int, nargs="*", default=None)
     return p

@@ -130,6 +130,23 @@ def test_tidy_results_count_a_resumed_runs_whole_wall_time(tmp_path):
     assert len(results) == 2 and [c["algo"] for c in curves] == ["lapal"]
 
 
+def test_report_counts_a_run_continued_since_the_last_tidy_csvs(tmp_path):
+    """``report`` reads the run folders, not CSVs left from an earlier ``run``."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import imitation
+
+    run = tmp_path / "runs" / "E__lapal__0"
+    run.mkdir(parents=True)
+    summary = {"env": "E", "algo": "lapal", "seed": 0, "wall_s": 10.0, "env_frames": 200}
+    (run / "summary.json").write_text(json.dumps(summary))
+    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.5\n")
+    imitation.write_tidy(tmp_path)  # what `run` leaves behind
+    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.5\n200,0.9\n")
+    imitation.main(["report", "--out", str(tmp_path), "--budgets", "200"])  # continued by hand
+    assert "| lapal | 0.900 (n=1) |" in (tmp_path / "table.md").read_text()
+    assert "200,0.9" in (tmp_path / "curves.csv").read_text()
+
+
 def test_largest_drop_measures_falls_below_the_running_best():
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from imitation import largest_drop

@@ -105,7 +105,29 @@ def test_make_demos_writes_validated_demonstrations(tmp_path):
     assert again.returncode != 0 and "already holds" in again.stderr
 
 
-@pytest.mark.slow  # three more make_demos processes (about 15 s)
+def test_demonstrations_are_reproducible_from_the_env_seed():
+    """What make_demos.py relies on, in-process: same seed, same tensors; another seed differs."""
+    pytest.importorskip("mujoco")
+    from torchrl.data import Bounded
+
+    from torchrl_lapal.data import collect_demonstrations
+    from torchrl_lapal.envs import make_base_env
+    from torchrl_lapal.modules.sac import make_sac_actor
+
+    torch.manual_seed(0)
+    actor = make_sac_actor(17, Bounded(-1, 1, shape=(6,)), num_cells=(16,))
+
+    def demos(seed):
+        env = make_base_env("HalfCheetah-v5", num_envs=2, seed=seed)
+        return collect_demonstrations(env, actor, 2, max_steps=10)
+
+    a, b, c = demos(5), demos(5), demos(6)
+    assert a.batch_size[0] == 20
+    assert torch.equal(a["observation"], b["observation"]) and torch.equal(a["action"], b["action"])
+    assert not torch.equal(a["observation"], c["observation"])
+
+
+@pytest.mark.slow  # the same through the script: three make_demos processes (about 15 s)
 def test_make_demos_is_reproducible_from_its_seed(tmp_path):
     _untrained_expert(tmp_path / "expert")
     for name, seed in (("a", 5), ("b", 5), ("c", 6)):

@@ -56,7 +56,8 @@ def load_policy(path: str | Path, *, info: dict | None = None) -> ProbabilisticA
 
     ``path`` is the stem of ``<path>.pt``/``<path>.json``, or a folder holding one
     saved policy (``experts/halfcheetah`` holds ``expert.pt``/``expert.json``).
-    ``info``: its metadata when the caller has read it already (:func:`policy_metadata`).
+    ``info``: its metadata when the caller has read it already: ``policy_metadata(path)``,
+    taken as given (not read again or checked against ``path``).
     """
     path = _policy_stem(Path(path))
     weights = path.with_suffix(".pt")
