@@ -75,7 +75,7 @@ def test_every_env_preset_composes_into_a_valid_config(preset):
 
 
 #: Env presets whose expert has not been trained yet.
-UNTRAINED_EXPERTS = {"Door-IIWA-v0"}
+UNTRAINED_EXPERTS: set[str] = set()
 
 
 def test_bad_values_are_refused_with_the_option_named():
