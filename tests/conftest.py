@@ -13,6 +13,26 @@ def _seed():
     torch.manual_seed(0)
 
 
+@pytest.fixture
+def cheetah_expert(tmp_path):
+    """An untrained HalfCheetah policy, as train_expert.py writes it: ``tmp_path/expert/expert.*``.
+
+    Returns the path without suffix (what ``env.expert_path=`` takes). Demonstrations and
+    the scripts' wiring need no skill from it.
+    """
+    pytest.importorskip("mujoco")
+    from torchrl.data import Bounded
+
+    from torchrl_lapal.data import save_policy
+    from torchrl_lapal.modules.sac import make_sac_actor
+
+    actor = make_sac_actor(17, Bounded(-1, 1, shape=(6,)), num_cells=(16, 16))
+    meta = {"env": "HalfCheetah-v5", "env_kwargs": {}}
+    return save_policy(
+        actor, tmp_path / "expert" / "expert", observation_dim=17, num_cells=(16, 16), metadata=meta
+    )
+
+
 @pytest.fixture(scope="session")
 def arm_demos():
     """64 noisy-expert episodes on a 10-joint ArmReach (3200 transitions), as the example uses."""

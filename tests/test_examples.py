@@ -98,25 +98,11 @@ def test_example_help_lists_options():
     assert proc.returncode == 0 and "cvae.latent_dim=4" in proc.stdout
 
 
-def test_example_runs_on_a_mujoco_env_given_an_expert_file(tmp_path):
-    pytest.importorskip("mujoco")
-    from torchrl.data import Bounded
-
-    from torchrl_lapal.data import save_policy
-    from torchrl_lapal.modules.sac import make_sac_actor
-
+def test_example_runs_on_a_mujoco_env_given_an_expert_file(tmp_path, cheetah_expert):
     # An untrained "expert" is enough to check the wiring end to end.
-    actor = make_sac_actor(17, Bounded(-1, 1, shape=(6,)), num_cells=(32, 32))
-    save_policy(
-        actor,
-        tmp_path / "expert",
-        observation_dim=17,
-        num_cells=(32, 32),
-        metadata={"env": "HalfCheetah-v5"},
-    )
     proc = _script(
         "env=HalfCheetah-v5",
-        f"env.expert_path={tmp_path / 'expert'}",
+        f"env.expert_path={cheetah_expert}",
         "demos.num=2",
         "env.max_episode_steps=40",
         "collector.total_frames=256",

@@ -63,26 +63,12 @@ def test_train_expert_writes_a_loadable_expert_and_resumes(tmp_path):
     assert (out / "learning_curve.png").stat().st_size > 1000
 
 
-def _untrained_expert(path: Path) -> Path:
-    """A HalfCheetah policy file as train_expert.py writes it (untrained: demos need no skill)."""
-    from torchrl.data import Bounded
-
-    from torchrl_lapal.data import save_policy
-    from torchrl_lapal.modules.sac import make_sac_actor
-
-    actor = make_sac_actor(17, Bounded(-1, 1, shape=(6,)), num_cells=(16, 16))
-    meta = {"env": "HalfCheetah-v5", "env_kwargs": {}}
-    return save_policy(
-        actor, path / "expert", observation_dim=17, num_cells=(16, 16), metadata=meta
-    )
-
-
 def _make_demos(tmp_path, out: Path, *args: str):
     cmd = [
         sys.executable,
         str(ROOT / "examples" / "make_demos.py"),
         "env=HalfCheetah-v5",
-        f"env.expert_path={tmp_path / 'expert' / 'expert'}",
+        f"env.expert_path={tmp_path / 'expert' / 'expert'}",  # the cheetah_expert fixture
         "num=3",
         "num_envs=2",
         "env.max_episode_steps=30",
@@ -92,8 +78,7 @@ def _make_demos(tmp_path, out: Path, *args: str):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
 
 
-def test_make_demos_writes_validated_demonstrations(tmp_path):
-    _untrained_expert(tmp_path / "expert")
+def test_make_demos_writes_validated_demonstrations(tmp_path, cheetah_expert):
     made = _make_demos(tmp_path, tmp_path / "a", "seed=5")
     assert made.returncode == 0, made.stderr[-3000:]
     a = load_demonstrations(tmp_path / "a")
@@ -128,8 +113,7 @@ def test_demonstrations_are_reproducible_from_the_env_seed():
 
 
 @pytest.mark.slow  # the same through the script: three make_demos processes (about 15 s)
-def test_make_demos_is_reproducible_from_its_seed(tmp_path):
-    _untrained_expert(tmp_path / "expert")
+def test_make_demos_is_reproducible_from_its_seed(tmp_path, cheetah_expert):
     for name, seed in (("a", 5), ("b", 5), ("c", 6)):
         made = _make_demos(tmp_path, tmp_path / name, f"seed={seed}")
         assert made.returncode == 0, made.stderr[-3000:]
