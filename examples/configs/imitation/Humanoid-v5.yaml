@@ -2,7 +2,8 @@
 # LAPAL / GAIL on Humanoid-v5 (env=Humanoid-v5 of examples/lapal_sac.py).
 # The authors' regime and CVAE budget (100k iterations, KL weight 1e-4). Measured with 10k
 # iterations (benchmarks/mujoco/humanoid): task-agnostic LAPAL 0.168 ± 0.061 at 200k frames
-# (2 seeds), far from the expert; 100k is not measured on Humanoid yet. Fixed 1000-step
+# (2 seeds), far from the expert; with these 100k iterations 0.612 at 1M frames (seed 0,
+# benchmarks/mujoco/humanoid_1m; GAIL 0.107), still short of it. Fixed 1000-step
 # episodes, as the demonstrations have.
 defaults:
   - _authors_regime
