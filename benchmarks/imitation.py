@@ -125,10 +125,11 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
         if len(parts) == 3:
             row["algo"] = parts[1]
         results.append(row)
-        if not (summary.parent / "eval.csv").is_file():  # a summary alone: no curve to draw
+        eval_csv = summary.parent / "eval.csv"
+        if not eval_csv.is_file():  # a summary alone: no curve to draw
             print(f"warning: {summary.parent} has a summary.json but no eval.csv", file=sys.stderr)
             continue
-        with open(summary.parent / "eval.csv") as f:
+        with open(eval_csv) as f:
             for r in csv.DictReader(f):
                 curves.append({"env": row["env"], "algo": row["algo"], "seed": row["seed"], **r})
     for name, rows, keys in (

@@ -63,12 +63,12 @@ def test_train_expert_writes_a_loadable_expert_and_resumes(tmp_path):
     assert (out / "learning_curve.png").stat().st_size > 1000
 
 
-def _make_demos(tmp_path, out: Path, *args: str):
+def _make_demos(expert: Path, out: Path, *args: str):
     cmd = [
         sys.executable,
         str(ROOT / "examples" / "make_demos.py"),
         "env=HalfCheetah-v5",
-        f"env.expert_path={tmp_path / 'expert' / 'expert'}",  # the cheetah_expert fixture
+        f"env.expert_path={expert}",
         "num=3",
         "num_envs=2",
         "env.max_episode_steps=30",
@@ -79,14 +79,14 @@ def _make_demos(tmp_path, out: Path, *args: str):
 
 
 def test_make_demos_writes_validated_demonstrations(tmp_path, cheetah_expert):
-    made = _make_demos(tmp_path, tmp_path / "a", "seed=5")
+    made = _make_demos(cheetah_expert, tmp_path / "a", "seed=5")
     assert made.returncode == 0, made.stderr[-3000:]
     a = load_demonstrations(tmp_path / "a")
     assert a.batch_size[0] == 3 * 30 and int(a["episode"].max()) == 2
     info = json.loads((tmp_path / "a" / "demonstrations.json").read_text())
     assert info["env_kwargs"] == {} and info["num_episodes"] == 3  # metadata sits at top level
     assert info["expert_metadata"]["env"] == "HalfCheetah-v5"
-    again = _make_demos(tmp_path, tmp_path / "a", "seed=5")
+    again = _make_demos(cheetah_expert, tmp_path / "a", "seed=5")
     assert again.returncode != 0 and "already holds" in again.stderr
 
 
@@ -115,7 +115,7 @@ def test_demonstrations_are_reproducible_from_the_env_seed():
 @pytest.mark.slow  # the same through the script: three make_demos processes (about 15 s)
 def test_make_demos_is_reproducible_from_its_seed(tmp_path, cheetah_expert):
     for name, seed in (("a", 5), ("b", 5), ("c", 6)):
-        made = _make_demos(tmp_path, tmp_path / name, f"seed={seed}")
+        made = _make_demos(cheetah_expert, tmp_path / name, f"seed={seed}")
         assert made.returncode == 0, made.stderr[-3000:]
     a, b, c = (load_demonstrations(tmp_path / n) for n in "abc")
     assert torch.equal(a["observation"], b["observation"]) and torch.equal(a["action"], b["action"])
