@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from torchrl_lapal import FastSACLoss, TaskAwareSACLoss
-from torchrl_lapal.data import collect_demonstrations
+from torchrl_lapal.data import collect_demonstrations, save_cvae
 from torchrl_lapal.envs import ArmReachEnv
 from torchrl_lapal.trainers import (
     build_imitation,
@@ -94,6 +94,70 @@ def test_state_dict_round_trip_restores_every_piece(demos):
     for a, b in zip(run.discriminator.parameters(), again.discriminator.parameters()):
         assert torch.equal(a, b)
     assert again.adversarial.num_updates == run.adversarial.num_updates
+
+
+def test_a_saved_cvae_is_used_as_is_and_a_mismatched_one_refused(demos, tmp_path):
+    _, first = _build("lapal", "task_agnostic", demos)
+    save_cvae(first.cvae, tmp_path / "cvae")
+    torch.manual_seed(5)  # other weights, were the CVAE trained again
+    _, shared = _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "cvae")
+    assert shared.cvae_metrics == {}  # loaded, not trained
+    for a, b in zip(first.cvae.state_dict().values(), shared.cvae.state_dict().values()):
+        assert torch.equal(a, b)
+    assert all(not p.requires_grad for p in shared.cvae.parameters())  # frozen, as trained ones
+    with pytest.raises(ValueError, match=r"latent_dim 2 \(this run: 3\)"):
+        _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "cvae", latent_dim=3)
+    with pytest.raises(ValueError, match=r"num_cells \(256, 256\) \(this run: \(8,\)\)"):
+        _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "cvae", cvae_cells=(8,))
+    with pytest.raises(ValueError, match="is a folder"):
+        _build("lapal", "task_agnostic", demos, cvae_path=tmp_path)
+    with pytest.raises(FileNotFoundError, match="not found"):
+        _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "missing")
+
+
+@pytest.mark.parametrize(
+    ("mode", "compile"),
+    [
+        ("task_agnostic", False),
+        ("task_aware", False),
+        # The compiled step reads each group's rate at every call (~20 s to compile).
+        pytest.param("task_agnostic", True, marks=pytest.mark.slow),
+    ],
+)
+def test_actor_delay_holds_the_policy_side_while_the_critic_learns(demos, mode, compile):
+    env, run = _build("lapal", mode, demos, actor_delay_frames=128, compile=compile)
+    with torch.no_grad():
+        run.store(run.wrap_env(env).rollout(16, run.actor))
+    groups = {g["name"]: g["params"] for g in run.sac_step.optimizer.param_groups}
+    held = [n for n in groups if n != "critic"]
+    assert sorted(held) == sorted(
+        ["actor", "alpha"] + (["decoder"] if mode == "task_aware" else [])
+    )
+
+    def snapshot():
+        return {n: [p.detach().clone() for p in ps] for n, ps in groups.items()}
+
+    def moved(before):
+        return {
+            n
+            for n, ps in groups.items()
+            if any(not torch.equal(a, b) for a, b in zip(before[n], ps))
+        }
+
+    before = snapshot()
+    for frames in (64, 96, 127):
+        run.step(frames=frames)
+    assert moved(before) == {"critic"}  # the policy side is held
+    before = snapshot()
+    run.step(frames=128)
+    assert moved(before) == set(groups)  # from actor_delay_frames on, every group learns
+    lrs = {g["name"]: g["lr"] for g in run.sac_step.optimizer.param_groups}
+    assert lrs["actor"] == lrs["critic"] == pytest.approx(3e-4)
+
+
+def test_actor_delay_is_refused_without_per_group_rates(demos):
+    with pytest.raises(ValueError, match="actor_delay_frames needs sac_loss='fast'"):
+        _build("lapal", "task_agnostic", demos, actor_delay_frames=10, sac_loss="torchrl")
 
 
 def test_the_same_seed_builds_the_same_run(demos):

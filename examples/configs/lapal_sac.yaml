@@ -40,6 +40,7 @@ cvae:
   iterations: 4000
   beta: 0.001
   lr: 0.0003
+  path: null
 discriminator:
   lr: 0.0003
   every_frames: 16
@@ -58,6 +59,7 @@ sac:
   batch_size: 256
   buffer_size: 1000000
   utd: 1.0
+  actor_delay_frames: 0
   env_reward: false
 task_aware:
   consistency_weight: 1.0

@@ -19,6 +19,7 @@ from torchrl_lapal.trainers.builder import (
     make_adversarial_updater,
     make_expert_policy,
     make_sac_loss,
+    pretrained_cvae_state,
 )
 from torchrl_lapal.trainers.cvae import train_cvae
 from torchrl_lapal.trainers.evaluation import (
@@ -66,6 +67,7 @@ __all__ = [
     "make_expert_policy",
     "make_logger",
     "make_sac_loss",
+    "pretrained_cvae_state",
     "random_policy",
     "train_behaviour_cloning",
     "train_cvae",

@@ -394,6 +394,10 @@ class DiscriminatorHook(TrainerHookBase):
         self.updater.load_state_dict(state_dict)
 
 
+#: The SAC optimiser's groups that ``ImitationStep(actor_delay_frames=...)`` holds back.
+POLICY_GROUPS = frozenset({"actor", "alpha", "decoder"})
+
+
 class ImitationStep:
     """One optimisation step of adversarial imitation: sample, discriminator schedule, relabel, SAC.
 
@@ -413,6 +417,14 @@ class ImitationStep:
             env ``action``) of the agent batch's size, attached under ``"expert"`` for
             losses that read expert pairs (:class:`~torchrl_lapal.objectives.TaskAwareSACLoss`'s
             decoder consistency term). Defaults to ``None``.
+        actor_delay_frames (int, optional): env frames before the policy side of SAC
+            (the ``actor``, ``alpha`` and task-aware ``decoder`` groups of the SAC
+            optimiser) takes its first step: until then their learning rate is 0 while
+            the critic and the discriminator learn, so the critic first fits the
+            value of the policy the run starts with (LAPAL's untrained latent policy
+            decodes to the CVAE's mean expert action). Needs the per-group optimiser of a
+            :class:`~torchrl_lapal.objectives.FastSACLoss`. Defaults to ``0`` (all
+            groups learn from the first update).
 
     Examples:
         >>> import torch
@@ -441,11 +453,33 @@ class ImitationStep:
         sample: Callable[[], TensorDictBase],
         adversarial: AdversarialRewardUpdater | None = None,
         expert_sample: Callable[[], TensorDictBase] | None = None,
+        actor_delay_frames: int = 0,
     ) -> None:
         self.sac_step = sac_step
         self.sample = sample
         self.adversarial = adversarial
         self.expert_sample = expert_sample
+        if actor_delay_frames < 0:
+            raise ValueError(f"actor_delay_frames must be >= 0, got {actor_delay_frames}")
+        self.actor_delay_frames = int(actor_delay_frames)
+        groups = sac_step.optimizer.param_groups
+        #: The delayed groups' learning rates, which they take at ``actor_delay_frames``.
+        self.policy_lrs = {
+            i: float(g["lr"]) for i, g in enumerate(groups) if g.get("name") in POLICY_GROUPS
+        }
+        if self.actor_delay_frames and not self.policy_lrs:
+            raise ValueError(
+                "actor_delay_frames needs a SAC optimiser with per-group learning rates "
+                f"(FastSACLoss: {sorted(POLICY_GROUPS)}); got groups "
+                f"{[g.get('name') for g in groups]}"
+            )
+
+    def _schedule_policy(self, frames: int) -> None:
+        """The delayed groups' learning rate: 0 before ``actor_delay_frames``, their own after."""
+        on = frames >= self.actor_delay_frames
+        groups = self.sac_step.optimizer.param_groups
+        for i, lr in self.policy_lrs.items():
+            groups[i]["lr"] = lr if on else 0.0
 
     def __call__(self, frames: int) -> TensorDictBase:
         batch = self.sample()
@@ -461,4 +495,6 @@ class ImitationStep:
             self.adversarial.maybe_update(batch, frames)
             if self.sac_step.reward_fn is None:
                 batch = self.adversarial.relabel(batch)
+        if self.actor_delay_frames:
+            self._schedule_policy(frames)
         return self.sac_step(batch)

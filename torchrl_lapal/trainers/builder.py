@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
@@ -17,7 +18,7 @@ from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import SACLoss
 
 from torchrl_lapal.data.demonstrations import TRANSITION_KEYS
-from torchrl_lapal.data.policies import load_policy, policy_metadata
+from torchrl_lapal.data.policies import load_cvae, load_policy, policy_metadata
 from torchrl_lapal.data.sampling import UniformStorageSampler
 from torchrl_lapal.envs.arm_reach import ArmReachEnv, ArmReachExpert
 from torchrl_lapal.envs.factory import is_arm_reach
@@ -46,6 +47,7 @@ __all__ = [
     "make_adversarial_updater",
     "make_expert_policy",
     "make_sac_loss",
+    "pretrained_cvae_state",
 ]
 
 
@@ -424,6 +426,52 @@ class ImitationRun:
         self.adversarial.load_state_dict(state["discriminator_updater"])
 
 
+def pretrained_cvae_state(path: str | Path, like: ActionCVAE) -> dict:
+    """The ``state_dict`` of the CVAE saved at ``path``, checked against the CVAE ``like``.
+
+    Raises ``ValueError`` naming every difference in dimensions, hidden sizes, latent
+    bound or action bounds (a CVAE of another env or ``latent_dim``), and
+    ``FileNotFoundError`` when ``<path>.pt`` or ``<path>.json`` is missing.
+
+    Examples:
+        >>> import tempfile
+        >>> from torchrl_lapal.data import save_cvae
+        >>> saved = ActionCVAE(3, 2, latent_dim=2, num_cells=(8,))
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     _ = save_cvae(saved, d + "/cvae")
+        ...     state = pretrained_cvae_state(d + "/cvae", ActionCVAE(3, 2, latent_dim=2, num_cells=(8,)))
+        ...     pretrained_cvae_state(d + "/cvae", ActionCVAE(3, 2, latent_dim=4, num_cells=(8,)))  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: cvae.path .../cvae does not fit this run: latent_dim 2 (this run: 4)
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(
+            f"cvae.path {path} is a folder: pass the CVAE's stem, for example {path / 'cvae'}"
+        )
+    saved = load_cvae(path)
+    wanted = {
+        "observation_dim": like.observation_dim,
+        "action_dim": like.action_dim,
+        "latent_dim": like.latent_dim,
+        "num_cells": like.num_cells,
+        "latent_bound": like.latent_bound,
+    }
+    wrong = [
+        f"{k} {getattr(saved, k)} (this run: {v})"
+        for k, v in wanted.items()
+        if getattr(saved, k) != v
+    ]
+    for name in ("action_loc", "action_scale"):
+        ours, theirs = getattr(like, name), getattr(saved, name)
+        if ours.shape == theirs.shape and not torch.allclose(ours, theirs.to(ours)):
+            wrong.append(f"{name} {theirs.tolist()} (this run: {ours.tolist()})")
+    if wrong:
+        raise ValueError(f"cvae.path {path} does not fit this run: " + "; ".join(wrong))
+    return saved.state_dict()
+
+
 def build_imitation(
     algorithm: ImitationAlgorithm,
     demos: TensorDictBase,
@@ -434,6 +482,7 @@ def build_imitation(
     cvae_beta: float = 1e-3,
     cvae_lr: float = 3e-4,
     cvae_state: dict | None = None,
+    cvae_path: str | Path | None = None,
     cvae_cells: Sequence[int] = (256, 256),
     actor_cells: Sequence[int] = (256, 256, 256),
     critic_cells: Sequence[int] = (256, 256),
@@ -456,6 +505,7 @@ def build_imitation(
     batch_size: int = 256,
     buffer_size: int = 1_000_000,
     utd: float = 1.0,
+    actor_delay_frames: int = 0,
     compile: bool | str = "auto",
     compile_discriminator: bool | str | None = None,
     compile_mode: str | None = None,
@@ -482,11 +532,20 @@ def build_imitation(
             ``"torchrl"`` (TorchRL's ``SACLoss`` on batches relabelled by the
             discriminator's transform; eager).
         env_reward: the oracle diagnostic: SAC on the env's own reward (no discriminator updates).
+        actor_delay_frames: env frames before the actor and temperature (and the
+            task-aware decoder) take their first step (:class:`ImitationStep`); the
+            critic and the discriminator learn from the first update. Needs ``sac_loss="fast"``.
         compile: ``"auto"``, ``True`` or ``False`` for the SAC step and the discriminator
             update (the latter runs eagerly with a gradient penalty or spectral norm).
         compile_discriminator: the discriminator update's own setting (default: ``compile``).
         cvae_state: a trained CVAE's ``state_dict`` (of ``cvae_cells``, ``latent_dim``):
-            used as is instead of pre-training one.
+            used as is instead of pre-training one (a checkpoint's, on resume).
+        cvae_path: a CVAE saved by :func:`~torchrl_lapal.data.save_cvae` (a run's
+            ``cvae`` or ``best_cvae``), used as is instead of pre-training one when
+            ``cvae_state`` is not given: several runs then share one latent space. Its
+            dimensions, hidden sizes and action bounds must match ``demos``,
+            ``action_spec``, ``latent_dim`` and ``cvae_cells`` (``ValueError`` naming
+            what differs otherwise).
         The others are ``examples/lapal_sac.py``'s options (``disc_lr`` is ``discriminator.lr``, ``cvae_iterations`` is ``cvae.iterations``, ``disc_lr_decay_frames`` is ``collector.total_frames`` with ``discriminator.lr_decay=true``, ...).
 
     Examples:
@@ -507,6 +566,8 @@ def build_imitation(
     """
     if sac_loss not in ("fast", "torchrl"):
         raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {sac_loss!r}")
+    if actor_delay_frames and sac_loss != "fast":
+        raise ValueError("actor_delay_frames needs sac_loss='fast' (per-group learning rates)")
     if algorithm.trains_cvae and sac_loss != "fast":
         raise ValueError("task-aware LAPAL needs sac_loss='fast' (TaskAwareSACLoss)")
     if compile not in (True, False, "auto"):
@@ -527,6 +588,8 @@ def build_imitation(
             action_low=low,
             action_high=high,
         ).to(device)
+        if cvae_state is None and cvae_path is not None:
+            cvae_state = pretrained_cvae_state(cvae_path, cvae)
         if cvae_state is not None:
             cvae.load_state_dict(cvae_state)
         else:
@@ -625,6 +688,7 @@ def build_imitation(
         expert_sample=adversarial.expert_buffer.sample
         if algorithm.trains_cvae and consistency_weight > 0
         else None,
+        actor_delay_frames=actor_delay_frames,
     )
     return ImitationRun(
         algorithm,

@@ -268,6 +268,11 @@ class CVAEConfig(_Checks):
     iterations: int = option(4_000, "CVAE pre-training steps (authors: 100k on MuJoCo)")
     beta: float = option(1e-3, "KL weight of the CVAE")
     lr: float = option(3e-4, "CVAE learning rate")
+    path: str | None = option(
+        None,
+        "a trained CVAE (<run>/cvae or <run>/best_cvae: the stem of its .pt/.json pair) used "
+        "as is instead of pre-training one; its dimensions must match the env and latent_dim",
+    )
 
     def __post_init__(self) -> None:
         self.positive("latent_dim", "iterations", "lr")
@@ -309,6 +314,11 @@ class SACConfig(_Checks):
     batch_size: int = option(256, "SAC and discriminator batch size")
     buffer_size: int = option(1_000_000, "agent replay buffer capacity")
     utd: float = option(1.0, "SAC updates per env frame")
+    actor_delay_frames: int = option(
+        0,
+        "env frames before the actor and temperature take their first step (the critic and "
+        "the discriminator learn from the first update); needs sac.loss=fast",
+    )
     env_reward: bool = option(
         False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
     )
@@ -316,6 +326,11 @@ class SACConfig(_Checks):
     def __post_init__(self) -> None:
         self.choice("loss", ("fast", "torchrl"))
         self.positive("lr", "alpha_init", "tau", "batch_size", "buffer_size", "utd")
+        self.non_negative("actor_delay_frames")
+        if self.actor_delay_frames and self.loss != "fast":
+            raise ValueError(
+                "sac.actor_delay_frames needs sac.loss=fast (per-group learning rates)"
+            )
         self.fraction("gamma")
         self.sizes("actor_cells")
         self.sizes("critic_cells")
@@ -409,6 +424,8 @@ class LapalSACConfig(_Checks):
         self.choice("mode", ("task_agnostic", "task_aware"))
         if self.algo == "lapal" and self.mode == "task_aware" and self.sac.loss != "fast":
             raise ValueError("mode=task_aware needs sac.loss=fast (TaskAwareSACLoss)")
+        if self.algo == "gail" and self.cvae.path:
+            raise ValueError(f"cvae.path={self.cvae.path!r} is for algo=lapal; GAIL has no CVAE")
         check_ray_device(self.collector, self.device)
 
 
