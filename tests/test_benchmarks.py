@@ -356,11 +356,11 @@ def test_step_ablation_writes_its_table(tmp_path):
 
 
 def test_default_job_report_judges_each_variant_against_the_goal(tmp_path):
-    """``benchmarks/default_job.py report``: final >= 0.9 on 3 seeds, no fall > 0.1 after 0.8."""
+    """``benchmarks/variants.py report``: final >= 0.9 on 3 seeds, no fall > 0.1 after 0.8."""
     import csv
 
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    from default_job import VARIANTS, main
+    from variants import VARIANTS, main
 
     frames = (0, 10_016, 20_032, 30_016)  # the last evaluation comes just past 30k frames
     seeds = {

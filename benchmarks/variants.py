@@ -1,19 +1,26 @@
-"""Variants of the default job (task-agnostic LAPAL on ArmReach-10): which settings converge.
+"""Variants of a run's settings, each judged against a convergence goal: which settings converge.
 
 Usage::
 
-    # each variant: benchmarks/imitation.py run into benchmarks/default_job/<variant>/
-    python benchmarks/default_job.py run --variants every16 every4 --seeds 0 1 2 --algos lapal gail
-    python benchmarks/default_job.py report        # table.md and curves.png over every variant run
+    # each variant: benchmarks/imitation.py run into <suite folder>/<variant>/
+    python benchmarks/variants.py run --variants every16 every4 --seeds 0 1 2 --algos lapal gail
+    python benchmarks/variants.py report        # table.md and curves.png over every variant run
+    # the Humanoid-v5 preset's start (one shared CVAE, 300k frames)
+    python benchmarks/variants.py run --suite humanoid_start --variants preset actor_delay100k --seeds 0
+    python benchmarks/variants.py report --suite humanoid_start
 
-A variant is a named list of ``examples/lapal_sac.py`` overrides on top of the default
-job (:data:`VARIANTS`); ``run`` hands each one to the imitation harness
-(``benchmarks/imitation.py run --env ArmReach-10 ...``), one run at a time unless
-``--jobs`` says otherwise, so each variant folder has the harness's ``results.csv`` and
+A suite (:data:`SUITES`) is an env, a frame budget, an evaluation interval, a folder and
+its named variants, each a list of ``examples/lapal_sac.py`` overrides on top of that
+env's preset: ``default_job`` (the default job, task-agnostic LAPAL on ArmReach-10, 30k
+frames; :data:`VARIANTS`) and ``humanoid_start`` (the ``Humanoid-v5`` preset to 300k
+frames, every variant on the same committed CVAE so that only the named change differs;
+:data:`HUMANOID_VARIANTS`). ``run`` hands each variant to the imitation harness
+(``benchmarks/imitation.py run --env <env> ...``), one run at a time unless ``--jobs``
+says otherwise, so each variant folder has the harness's ``results.csv`` and
 ``curves.csv`` and reruns skip finished runs. ``report`` judges every variant against
-the default job's goal: a final normalized return of at least ``--goal`` (0.9) on each
-seed and no fall of more than ``--max-drop`` (0.1) below the running best after a seed
-first reaches ``--level`` (0.8).
+the goal: a final normalized return of at least ``--goal`` (0.9) on each seed and no
+fall of more than ``--max-drop`` (0.1) below the running best after a seed first
+reaches ``--level`` (the suite's: 0.8 for the default job, 0.5 for Humanoid).
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import argparse
 import statistics
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -53,44 +61,93 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
     "frames60k": (["collector.total_frames=60000"], "every 16 frames, 60k env frames"),
 }
 
+#: The CVAE every Humanoid variant shares: the 100k-iteration one of the preset's seed-0
+#: run at 1M frames (benchmarks/mujoco/humanoid_1m), trained on the demonstrations that a
+#: seed-0 run collects again (the same expert, seed and noise give the same episodes).
+HUMANOID_CVAE = "cvae.path=benchmarks/humanoid_start/cvae"
 
-def overrides(name: str) -> list[str]:
-    if name not in VARIANTS:
-        raise SystemExit(f"unknown variant {name!r}; known: {', '.join(VARIANTS)}")
-    return VARIANTS[name][0]
+#: The Humanoid-v5 preset's variants, aimed at its start: the untrained latent policy scores
+#: 0.64 behind its CVAE, and SAC's first 50k frames took the preset's run down to 0.10.
+HUMANOID_VARIANTS: dict[str, tuple[list[str], str]] = {
+    "preset": ([HUMANOID_CVAE], "the preset (control), on the shared CVAE"),
+    "actor_delay100k": (
+        [HUMANOID_CVAE, "sac.actor_delay_frames=100000"],
+        "actor and temperature held for the first 100k frames (critic and D learn)",
+    ),
+    "gp10": ([HUMANOID_CVAE, "discriminator.gradient_penalty=10"], "D gradient penalty 10"),
+    "no_random_start": (
+        [HUMANOID_CVAE, "collector.init_random_frames=0"],
+        "no uniform random latent actions before the first update",
+    ),
+}
 
 
-def frames_of(name: str) -> int:
-    """The variant's ``collector.total_frames`` (30k, the default job's, unless it sets one)."""
-    for o in overrides(name):
+@dataclass(frozen=True)
+class Suite:
+    """What a suite's variants share: the env (its preset), budget, evaluations and folder."""
+
+    env: str
+    frames: int
+    eval_every: int
+    level: float
+    out: Path
+    variants: dict[str, tuple[list[str], str]]
+
+
+SUITES = {
+    "default_job": Suite("ArmReach-10", 30_000, 5_000, 0.8, OUT, VARIANTS),
+    "humanoid_start": Suite(
+        "Humanoid-v5",
+        300_000,
+        25_000,
+        0.5,
+        ROOT / "benchmarks" / "humanoid_start",
+        HUMANOID_VARIANTS,
+    ),
+}
+
+
+def overrides(name: str, suite: Suite = SUITES["default_job"]) -> list[str]:
+    if name not in suite.variants:
+        raise SystemExit(f"unknown variant {name!r}; known: {', '.join(suite.variants)}")
+    return suite.variants[name][0]
+
+
+def frames_of(name: str, suite: Suite = SUITES["default_job"]) -> int:
+    """The variant's ``collector.total_frames`` (the suite's budget unless it sets one)."""
+    for o in overrides(name, suite):
         if o.startswith("collector.total_frames="):
             return int(o.split("=", 1)[1])
-    return 30_000
+    return suite.frames
 
 
 def cmd_run(args) -> None:
+    suite = SUITES[args.suite]
+    out = args.out or suite.out
+    for name in args.variants:  # every name checked before anything runs
+        overrides(name, suite)
     for name in args.variants:
         cmd = [
             sys.executable,
             str(ROOT / "benchmarks" / "imitation.py"),
             "run",
             "--env",
-            "ArmReach-10",
+            suite.env,
             "--algos",
             *args.algos,
             "--seeds",
             *map(str, args.seeds),
             "--frames",
-            str(frames_of(name)),
+            str(frames_of(name, suite)),
             "--eval-every",
-            "5000",
+            str(suite.eval_every),
             "--jobs",
             str(args.jobs),
             "--threads",
             str(args.threads),
             "--out",
-            str(args.out / name),
-            *overrides(name),
+            str(out / name),
+            *overrides(name, suite),
         ]
         print("$", " ".join(cmd[1:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT)
@@ -117,9 +174,13 @@ def _cell(values: list[float | None]) -> str:
 
 
 def cmd_report(args) -> None:
+    suite = SUITES[args.suite]
+    out = args.out or suite.out
+    if args.level is None:
+        args.level = suite.level
     rows, plotted = [], []
-    for name in VARIANTS:
-        folder = args.out / name
+    for name, (_, change) in suite.variants.items():
+        folder = out / name
         if not (folder / "curves.csv").is_file():
             continue
         curves = read_csv(folder / "curves.csv")
@@ -133,14 +194,14 @@ def cmd_report(args) -> None:
             mean = f"{statistics.mean(f):.3f} ± {statistics.pstdev(f):.3f}" if f else "-"
             w = walls.get(algo, [])
             rows.append(
-                f"| {name} | {VARIANTS[name][1]} | {algo} | {len(f)} | {_cell(f)} | {mean} "
+                f"| {name} | {change} | {algo} | {len(f)} | {_cell(f)} | {mean} "
                 f"| {_cell(j['drops'])} | {min(w):.0f}-{max(w):.0f} | "
                 + ("yes" if j["meets"] and len(f) >= 3 else "no" if not j["meets"] else "so far")
                 + " |"
             )
         plotted.append((name, curves))
     if not rows:
-        raise SystemExit(f"no variant has run yet under {args.out}")
+        raise SystemExit(f"no variant has run yet under {out}")
     lines = [
         "| variant | change | algo | seeds | final normalized return per seed | mean ± std "
         f"| drop after first reaching {args.level}, per seed | wall time per run (s) "
@@ -154,9 +215,9 @@ def cmd_report(args) -> None:
         "than 3 seeds.",
         "",
     ]
-    (args.out / "table.md").write_text("\n".join(lines))
+    (out / "table.md").write_text("\n".join(lines))
     print("\n".join(lines))
-    plot(args.out / "curves.png", plotted)
+    plot(out / "curves.png", plotted)
 
 
 def plot(path: Path, plotted: list[tuple[str, list[dict]]]) -> None:
@@ -209,16 +270,18 @@ def parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run variants with the imitation harness")
-    r.add_argument("--variants", nargs="+", required=True, choices=sorted(VARIANTS))
+    r.add_argument("--suite", choices=sorted(SUITES), default="default_job")
+    r.add_argument("--variants", nargs="+", required=True)
     r.add_argument("--algos", nargs="+", default=["lapal"])
     r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     r.add_argument("--jobs", type=int, default=1)
     r.add_argument("--threads", type=int, default=1)
-    r.add_argument("--out", type=Path, default=OUT)
+    r.add_argument("--out", type=Path, default=None, help="default: the suite's folder")
     q = sub.add_parser("report", help="table.md and curves.png over the variants run")
-    q.add_argument("--out", type=Path, default=OUT)
+    q.add_argument("--suite", choices=sorted(SUITES), default="default_job")
+    q.add_argument("--out", type=Path, default=None, help="default: the suite's folder")
     q.add_argument("--goal", type=float, default=0.9)
-    q.add_argument("--level", type=float, default=0.8)
+    q.add_argument("--level", type=float, default=None, help="default: the suite's level")
     q.add_argument("--max-drop", type=float, default=0.1)
     return p
 
