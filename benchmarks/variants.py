@@ -63,7 +63,8 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
 
 #: The CVAE every Humanoid variant shares: the 100k-iteration one of the preset's seed-0
 #: run at 1M frames (benchmarks/mujoco/humanoid_1m), trained on the demonstrations that a
-#: seed-0 run collects again (the same expert, seed and noise give the same episodes).
+#: seed-0 run collects again (the same expert, seed and noise give the same episodes; other
+#: seeds collect other demonstrations than the CVAE was trained on).
 HUMANOID_CVAE = "cvae.path=benchmarks/humanoid_start/cvae"
 
 #: The Humanoid-v5 preset's variants, aimed at its start: the untrained latent policy scores

@@ -296,7 +296,12 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
             metadata=meta,
         )
         if cvae is not None:
-            save_cvae(cvae, run / f"{prefix}cvae", metadata={**meta, "cvae_beta": cfg.cvae.beta})
+            source = {"cvae_source": cfg.cvae.path} if cfg.cvae.path else {}
+            save_cvae(
+                cvae,
+                run / f"{prefix}cvae",
+                metadata={**meta, "cvae_beta": cfg.cvae.beta, **source},
+            )
 
     if not curve.rows:
         evaluate_and_record(0)

@@ -5,11 +5,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-from torchrl_lapal import FastSACLoss, TaskAwareSACLoss
+from torchrl_lapal import ActionCVAE, FastSACLoss, TaskAwareSACLoss
 from torchrl_lapal.data import collect_demonstrations, save_cvae
 from torchrl_lapal.envs import ArmReachEnv
 from torchrl_lapal.trainers import (
     build_imitation,
+    cvae_fit,
     get_algorithm,
     make_expert_policy,
 )
@@ -98,21 +99,31 @@ def test_state_dict_round_trip_restores_every_piece(demos):
 
 def test_a_saved_cvae_is_used_as_is_and_a_mismatched_one_refused(demos, tmp_path):
     _, first = _build("lapal", "task_agnostic", demos)
+    with torch.no_grad():  # weights that retraining with the same seed would not give
+        for p in first.cvae.parameters():
+            p.add_(0.01 * torch.randn_like(p))
     save_cvae(first.cvae, tmp_path / "cvae")
-    torch.manual_seed(5)  # other weights, were the CVAE trained again
     _, shared = _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "cvae")
-    assert shared.cvae_metrics == {}  # loaded, not trained
     for a, b in zip(first.cvae.state_dict().values(), shared.cvae.state_dict().values()):
         assert torch.equal(a, b)
+    assert shared.cvae_metrics == cvae_fit(first.cvae, demos)  # its fit on these demos
     assert all(not p.requires_grad for p in shared.cvae.parameters())  # frozen, as trained ones
     with pytest.raises(ValueError, match=r"latent_dim 2 \(this run: 3\)"):
         _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "cvae", latent_dim=3)
     with pytest.raises(ValueError, match=r"num_cells \(256, 256\) \(this run: \(8,\)\)"):
         _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "cvae", cvae_cells=(8,))
+    other = ActionCVAE(N + 1, N, latent_dim=LATENT, action_low=-2.0, action_high=2.0)
+    save_cvae(other, tmp_path / "other")  # another env's: more observations, wider actions
+    with pytest.raises(
+        ValueError, match=r"observation_dim 4 \(this run: 12\); action_scale \[2\.0"
+    ):
+        _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "other")
     with pytest.raises(ValueError, match="is a folder"):
         _build("lapal", "task_agnostic", demos, cvae_path=tmp_path)
     with pytest.raises(FileNotFoundError, match="not found"):
         _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "missing")
+    with pytest.raises(ValueError, match="cvae_path is for LAPAL; gail has no CVAE"):
+        _build("gail", "task_agnostic", demos, cvae_path=tmp_path / "cvae")
 
 
 @pytest.mark.parametrize(
@@ -153,6 +164,31 @@ def test_actor_delay_holds_the_policy_side_while_the_critic_learns(demos, mode, 
     assert moved(before) == set(groups)  # from actor_delay_frames on, every group learns
     lrs = {g["name"]: g["lr"] for g in run.sac_step.optimizer.param_groups}
     assert lrs["actor"] == lrs["critic"] == pytest.approx(3e-4)
+
+
+def test_a_run_resumed_inside_the_actor_delay_releases_the_policy_at_its_frame(demos):
+    env, run = _build("lapal", "task_agnostic", demos, actor_delay_frames=128)
+    with torch.no_grad():
+        run.store(run.wrap_env(env).rollout(16, run.actor))
+    run.step(frames=64)
+    state = run.state_dict()  # saved inside the delay: the actor's rate is 0 in it
+    assert {g["name"]: g["lr"] for g in state["sac_optimizer"]["param_groups"]}["actor"] == 0
+    _, again = _build(
+        "lapal", "task_agnostic", demos, actor_delay_frames=128, cvae_state=state["cvae"]
+    )
+    again.load_state_dict(state)
+    again.replay.extend(run.replay[:])
+    actor = [p.clone() for p in again.actor.parameters()]
+    again.step(frames=96)
+    assert all(torch.equal(a, b) for a, b in zip(actor, again.actor.parameters()))
+    again.step(frames=128)
+    assert any(not torch.equal(a, b) for a, b in zip(actor, again.actor.parameters()))
+    lrs = {g["name"]: g["lr"] for g in again.sac_step.optimizer.param_groups}
+    assert lrs["actor"] == lrs["alpha"] == pytest.approx(3e-4)
+    # Released once: a later change to the rates (a user's scheduler) is left alone.
+    again.sac_step.optimizer.param_groups[0]["lr"] = 1e-5
+    again.step(frames=192)
+    assert again.sac_step.optimizer.param_groups[0]["lr"] == 1e-5
 
 
 def test_actor_delay_is_refused_without_per_group_rates(demos):

@@ -21,7 +21,7 @@ from torchrl_lapal.trainers.builder import (
     make_sac_loss,
     pretrained_cvae_state,
 )
-from torchrl_lapal.trainers.cvae import train_cvae
+from torchrl_lapal.trainers.cvae import cvae_fit, train_cvae
 from torchrl_lapal.trainers.evaluation import (
     EpisodeStats,
     EvalCurve,
@@ -59,6 +59,7 @@ __all__ = [
     "check_mode",
     "check_policy_env",
     "collector_from_config",
+    "cvae_fit",
     "evaluate_episodes",
     "evaluate_policy",
     "get_algorithm",

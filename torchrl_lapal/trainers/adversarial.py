@@ -421,10 +421,11 @@ class ImitationStep:
             (the ``actor``, ``alpha`` and task-aware ``decoder`` groups of the SAC
             optimiser) takes its first step: until then their learning rate is 0 while
             the critic and the discriminator learn, so the critic first fits the
-            value of the policy the run starts with (LAPAL's untrained latent policy
-            decodes to the CVAE's mean expert action). Needs the per-group optimiser of a
-            :class:`~torchrl_lapal.objectives.FastSACLoss`. Defaults to ``0`` (all
-            groups learn from the first update).
+            value of the policy the run starts with. Their gradients are still computed
+            and Adam's moments and step counts still advance. Needs the per-group
+            optimiser of a :class:`~torchrl_lapal.objectives.FastSACLoss`, built before
+            a checkpoint's optimiser state is loaded. Defaults to ``0`` (all groups learn
+            from the first update).
 
     Examples:
         >>> import torch
@@ -470,16 +471,23 @@ class ImitationStep:
         if self.actor_delay_frames and not self.policy_lrs:
             raise ValueError(
                 "actor_delay_frames needs a SAC optimiser with per-group learning rates "
-                f"(FastSACLoss: {sorted(POLICY_GROUPS)}); got groups "
-                f"{[g.get('name') for g in groups]}"
+                "(a FastSACLoss's actor and alpha groups, and a TaskAwareSACLoss's decoder); "
+                f"got groups {[g.get('name') for g in groups]}"
             )
+        if self.actor_delay_frames and not all(self.policy_lrs.values()):
+            raise ValueError(
+                "actor_delay_frames: build the ImitationStep before loading a checkpoint's "
+                "optimiser state (a group's learning rate is already 0)"
+            )
+        self._released = not self.actor_delay_frames
 
     def _schedule_policy(self, frames: int) -> None:
-        """The delayed groups' learning rate: 0 before ``actor_delay_frames``, their own after."""
+        """The delayed groups' learning rate: 0 before ``actor_delay_frames``, then their own once."""
         on = frames >= self.actor_delay_frames
         groups = self.sac_step.optimizer.param_groups
         for i, lr in self.policy_lrs.items():
             groups[i]["lr"] = lr if on else 0.0
+        self._released = on  # from then on the rates are left to any other schedule
 
     def __call__(self, frames: int) -> TensorDictBase:
         batch = self.sample()
@@ -495,6 +503,6 @@ class ImitationStep:
             self.adversarial.maybe_update(batch, frames)
             if self.sac_step.reward_fn is None:
                 batch = self.adversarial.relabel(batch)
-        if self.actor_delay_frames:
+        if not self._released:
             self._schedule_policy(frames)
         return self.sac_step(batch)

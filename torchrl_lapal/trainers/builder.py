@@ -30,7 +30,7 @@ from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.objectives.sac import FastSACLoss
 from torchrl_lapal.objectives.task_aware import TaskAwareSACLoss
 from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater, ImitationStep
-from torchrl_lapal.trainers.cvae import train_cvae
+from torchrl_lapal.trainers.cvae import cvae_fit, train_cvae
 from torchrl_lapal.trainers.sac import SACUpdater
 
 __all__ = [
@@ -372,7 +372,8 @@ class ImitationRun:
         replay: the agent replay buffer; :meth:`store` fills it.
         step: sample -> discriminator schedule -> relabel -> SAC update.
         stored_keys: the transition entries :meth:`store` keeps.
-        cvae_metrics: the CVAE's final reconstruction MSE and KL (empty when restored or GAIL).
+        cvae_metrics: the CVAE's reconstruction MSE and KL on the demos after pre-training
+            or loading from ``cvae_path`` (empty when restored from a checkpoint, or GAIL).
     """
 
     algorithm: ImitationAlgorithm
@@ -426,11 +427,15 @@ class ImitationRun:
         self.adversarial.load_state_dict(state["discriminator_updater"])
 
 
+def _named(value):
+    return value.__name__ if isinstance(value, type) else value
+
+
 def pretrained_cvae_state(path: str | Path, like: ActionCVAE) -> dict:
     """The ``state_dict`` of the CVAE saved at ``path``, checked against the CVAE ``like``.
 
-    Raises ``ValueError`` naming every difference in dimensions, hidden sizes, latent
-    bound or action bounds (a CVAE of another env or ``latent_dim``), and
+    Raises ``ValueError`` naming every difference in dimensions, hidden sizes, activation,
+    latent bound or action bounds (a CVAE of another env or ``latent_dim``), and
     ``FileNotFoundError`` when ``<path>.pt`` or ``<path>.json`` is missing.
 
     Examples:
@@ -457,9 +462,10 @@ def pretrained_cvae_state(path: str | Path, like: ActionCVAE) -> dict:
         "latent_dim": like.latent_dim,
         "num_cells": like.num_cells,
         "latent_bound": like.latent_bound,
+        "activation_class": like.activation_class,
     }
     wrong = [
-        f"{k} {getattr(saved, k)} (this run: {v})"
+        f"{k.removesuffix('_class')} {_named(getattr(saved, k))} (this run: {_named(v)})"
         for k, v in wanted.items()
         if getattr(saved, k) != v
     ]
@@ -541,11 +547,12 @@ def build_imitation(
         cvae_state: a trained CVAE's ``state_dict`` (of ``cvae_cells``, ``latent_dim``):
             used as is instead of pre-training one (a checkpoint's, on resume).
         cvae_path: a CVAE saved by :func:`~torchrl_lapal.data.save_cvae` (a run's
-            ``cvae`` or ``best_cvae``), used as is instead of pre-training one when
-            ``cvae_state`` is not given: several runs then share one latent space. Its
-            dimensions, hidden sizes and action bounds must match ``demos``,
-            ``action_spec``, ``latent_dim`` and ``cvae_cells`` (``ValueError`` naming
-            what differs otherwise).
+            ``cvae`` or ``best_cvae``), the run's starting CVAE instead of pre-training
+            one when ``cvae_state`` is not given: several runs then share one latent space
+            (task-aware LAPAL trains on from it). Its dimensions, hidden sizes, activation
+            and action bounds must match ``demos``, ``action_spec``, ``latent_dim`` and
+            ``cvae_cells`` (``ValueError`` naming what differs otherwise); ``cvae_metrics``
+            then holds its fit on ``demos``. LAPAL only.
         The others are ``examples/lapal_sac.py``'s options (``disc_lr`` is ``discriminator.lr``, ``cvae_iterations`` is ``cvae.iterations``, ``disc_lr_decay_frames`` is ``collector.total_frames`` with ``discriminator.lr_decay=true``, ...).
 
     Examples:
@@ -566,6 +573,8 @@ def build_imitation(
     """
     if sac_loss not in ("fast", "torchrl"):
         raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {sac_loss!r}")
+    if cvae_path is not None and not algorithm.uses_cvae:
+        raise ValueError(f"cvae_path is for LAPAL; {algorithm.label} has no CVAE")
     if actor_delay_frames and sac_loss != "fast":
         raise ValueError("actor_delay_frames needs sac_loss='fast' (per-group learning rates)")
     if algorithm.trains_cvae and sac_loss != "fast":
@@ -588,10 +597,11 @@ def build_imitation(
             action_low=low,
             action_high=high,
         ).to(device)
-        if cvae_state is None and cvae_path is not None:
-            cvae_state = pretrained_cvae_state(cvae_path, cvae)
         if cvae_state is not None:
             cvae.load_state_dict(cvae_state)
+        elif cvae_path is not None:  # shared: measured on this run's demos, for the log
+            cvae.load_state_dict(pretrained_cvae_state(cvae_path, cvae))
+            cvae_metrics = cvae_fit(cvae, demos)
         else:
             cvae_metrics = train_cvae(
                 cvae,

@@ -316,8 +316,9 @@ class SACConfig(_Checks):
     utd: float = option(1.0, "SAC updates per env frame")
     actor_delay_frames: int = option(
         0,
-        "env frames before the actor and temperature take their first step (the critic and "
-        "the discriminator learn from the first update); needs sac.loss=fast",
+        "env frames before the actor and temperature (and the task-aware decoder) take their "
+        "first step; the critic and the discriminator learn from the first update; needs "
+        "sac.loss=fast",
     )
     env_reward: bool = option(
         False, "oracle diagnostic: train SAC on the env's reward, no discriminator"

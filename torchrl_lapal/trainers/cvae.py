@@ -10,7 +10,7 @@ from tqdm.auto import tqdm
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.objectives.cvae import CVAELoss, gaussian_kl
 
-__all__ = ["train_cvae"]
+__all__ = ["cvae_fit", "train_cvae"]
 
 
 def train_cvae(
@@ -52,8 +52,20 @@ def train_cvae(
                 mse=f"{float(out['reconstruction_mse']):.4f}", kl=f"{float(out['kl']):.2f}"
             )
     cvae.eval()
+    return cvae_fit(cvae, demos, observation_key=observation_key, action_key=action_key)
+
+
+def cvae_fit(
+    cvae: ActionCVAE,
+    demos: TensorDictBase,
+    *,
+    observation_key="observation",
+    action_key="action",
+) -> dict[str, float]:
+    """Reconstruction MSE (per action dimension) and KL of ``cvae`` on ``demos``, deterministic encoder."""
     with torch.no_grad():
-        obs, act = demos[observation_key], demos[action_key].to(cvae.action_loc.dtype)
+        obs = demos[observation_key].to(cvae.action_loc.device)
+        act = demos[action_key].to(cvae.action_loc)
         recon = cvae.decode(obs, cvae.encode(obs, act))
         mse = float((recon - act).pow(2).mean())
         mean, std = cvae.posterior(obs, act)
