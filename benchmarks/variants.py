@@ -76,6 +76,10 @@ HUMANOID_VARIANTS: dict[str, tuple[list[str], str]] = {
         "actor and temperature held for the first 100k frames (critic and D learn)",
     ),
     "gp10": ([HUMANOID_CVAE, "discriminator.gradient_penalty=10"], "D gradient penalty 10"),
+    "authors_disc": (
+        [HUMANOID_CVAE, "discriminator.lr=3e-5", "discriminator.every_frames=256"],
+        "the authors' discriminator: learning rate 3e-5, an update every 256 frames",
+    ),
     "no_random_start": (
         [HUMANOID_CVAE, "collector.init_random_frames=0"],
         "no uniform random latent actions before the first update",
