@@ -76,6 +76,10 @@ HUMANOID_VARIANTS: dict[str, tuple[list[str], str]] = {
         "actor and temperature held for the first 100k frames (critic and D learn)",
     ),
     "gp10": ([HUMANOID_CVAE, "discriminator.gradient_penalty=10"], "D gradient penalty 10"),
+    "actor_lr3e-5": (
+        [HUMANOID_CVAE, "sac.actor_lr=3e-5"],
+        "the actor's learning rate 3e-5 (critic and temperature 3e-4)",
+    ),
     "authors_disc": (
         [HUMANOID_CVAE, "discriminator.lr=3e-5", "discriminator.every_frames=256"],
         "the authors' discriminator: learning rate 3e-5, an update every 256 frames",

@@ -91,6 +91,7 @@ def build_options(cfg: LapalSACConfig) -> dict:
         "gamma": sac.gamma,
         "tau": sac.tau,
         "lr": sac.lr,
+        "actor_lr": sac.actor_lr,
         "batch_size": sac.batch_size,
         "buffer_size": sac.buffer_size,
         "utd": sac.utd,

@@ -194,6 +194,17 @@ def test_a_run_resumed_inside_the_actor_delay_releases_the_policy_at_its_frame(d
 def test_actor_delay_is_refused_without_per_group_rates(demos):
     with pytest.raises(ValueError, match="actor_delay_frames needs sac_loss='fast'"):
         _build("lapal", "task_agnostic", demos, actor_delay_frames=10, sac_loss="torchrl")
+    with pytest.raises(ValueError, match="actor_lr needs sac_loss='fast'"):
+        _build("lapal", "task_agnostic", demos, actor_lr=1e-5, sac_loss="torchrl")
+
+
+@pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
+def test_the_actor_gets_its_own_learning_rate(demos, mode):
+    _, run = _build("lapal", mode, demos, actor_lr=3e-5, decoder_lr=1e-4)
+    lrs = {g["name"]: g["lr"] for g in run.sac_step.optimizer.param_groups}
+    assert lrs["actor"] == pytest.approx(3e-5)
+    assert lrs["critic"] == lrs["alpha"] == pytest.approx(3e-4)
+    assert lrs.get("decoder") == (pytest.approx(1e-4) if mode == "task_aware" else None)
 
 
 def test_the_same_seed_builds_the_same_run(demos):

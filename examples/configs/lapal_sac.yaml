@@ -51,6 +51,7 @@ discriminator:
 sac:
   loss: fast
   lr: 0.0003
+  actor_lr: null
   alpha_init: 0.05
   gamma: 0.99
   tau: 0.005

@@ -498,6 +498,7 @@ def build_imitation(
     gamma: float = 0.99,
     tau: float = 0.005,
     lr: float = 3e-4,
+    actor_lr: float | None = None,
     decoder_lr: float | None = None,
     encoder_lr: float | None = None,
     consistency_weight: float = 1.0,
@@ -538,6 +539,7 @@ def build_imitation(
             ``"torchrl"`` (TorchRL's ``SACLoss`` on batches relabelled by the
             discriminator's transform; eager).
         env_reward: the oracle diagnostic: SAC on the env's own reward (no discriminator updates).
+        actor_lr: the actor's own learning rate (default ``lr``). Needs ``sac_loss="fast"``.
         actor_delay_frames: env frames before the actor and temperature (and the
             task-aware decoder) take their first step (:class:`ImitationStep`); the
             critic and the discriminator learn from the first update. Needs ``sac_loss="fast"``.
@@ -575,6 +577,8 @@ def build_imitation(
         raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {sac_loss!r}")
     if cvae_path is not None and not algorithm.uses_cvae:
         raise ValueError(f"cvae_path is for LAPAL; {algorithm.label} has no CVAE")
+    if actor_lr is not None and sac_loss != "fast":
+        raise ValueError("actor_lr needs sac_loss='fast' (per-group learning rates)")
     if actor_delay_frames and sac_loss != "fast":
         raise ValueError("actor_delay_frames needs sac_loss='fast' (per-group learning rates)")
     if algorithm.trains_cvae and sac_loss != "fast":
@@ -666,8 +670,10 @@ def build_imitation(
         cpp_wrapper=cpp_wrapper,
     )
     rates: float | dict[str, float] = lr
+    if algorithm.trains_cvae or actor_lr is not None:
+        rates = {"actor": lr if actor_lr is None else actor_lr, "critic": lr, "alpha": lr}
     if algorithm.trains_cvae:  # the decoder is a fourth parameter group of the generator step
-        rates = {"actor": lr, "critic": lr, "alpha": lr}
+        assert isinstance(rates, dict)
         rates["decoder"] = lr if decoder_lr is None else decoder_lr
     relabel_inside = fast and not env_reward
     assert adversarial.reward_model is not None  # make_adversarial_updater always sets it

@@ -306,6 +306,9 @@ class SACConfig(_Checks):
         "fast", "fast (FastSACLoss, batched critics) or torchrl (torchrl.objectives.SACLoss)"
     )
     lr: float = option(3e-4, "actor, critic and alpha learning rate")
+    actor_lr: float | None = option(
+        None, "the actor's own learning rate (default sac.lr); needs sac.loss=fast"
+    )
     alpha_init: float = option(0.05, "initial entropy coefficient (tuned automatically after)")
     gamma: float = option(0.99, "discount")
     tau: float = option(0.005, "target network soft-update rate")
@@ -327,6 +330,9 @@ class SACConfig(_Checks):
     def __post_init__(self) -> None:
         self.choice("loss", ("fast", "torchrl"))
         self.positive("lr", "alpha_init", "tau", "batch_size", "buffer_size", "utd")
+        self.positive("actor_lr", allow_none=True)
+        if self.actor_lr is not None and self.loss != "fast":
+            raise ValueError("sac.actor_lr needs sac.loss=fast (per-group learning rates)")
         self.non_negative("actor_delay_frames")
         if self.actor_delay_frames and self.loss != "fast":
             raise ValueError(
