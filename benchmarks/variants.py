@@ -202,8 +202,9 @@ def cmd_report(args) -> None:
             f = j["finals"]
             mean = f"{statistics.mean(f):.3f} ± {statistics.pstdev(f):.3f}" if f else "-"
             w = walls.get(algo, [])
+            early = "".join(f"{_cell(at_budget(curves, b).get(algo, []))} | " for b in args.budgets)
             rows.append(
-                f"| {name} | {change} | {algo} | {len(f)} | {_cell(f)} | {mean} "
+                f"| {name} | {change} | {algo} | {len(f)} | {early}{_cell(f)} | {mean} "
                 f"| {_cell(j['drops'])} | {min(w):.0f}-{max(w):.0f} | "
                 + ("yes" if j["meets"] and len(f) >= 3 else "no" if not j["meets"] else "so far")
                 + " |"
@@ -211,11 +212,13 @@ def cmd_report(args) -> None:
         plotted.append((name, curves))
     if not rows:
         raise SystemExit(f"no variant has run yet under {out}")
+    early_head = "".join(f"at {b:,} frames | " for b in args.budgets)
     lines = [
-        "| variant | change | algo | seeds | final normalized return per seed | mean ± std "
+        f"| variant | change | algo | seeds | {early_head}final normalized return per seed "
+        "| mean ± std "
         f"| drop after first reaching {args.level}, per seed | wall time per run (s) "
         f"| meets the goal |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|" + "---|" * len(args.budgets) + "---|---|---|---|---|",
         *rows,
         "",
         f"Goal: final normalized return >= {args.goal} on every seed (3 seeds) and no fall of "
@@ -291,6 +294,13 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument("--out", type=Path, default=None, help="default: the suite's folder")
     q.add_argument("--goal", type=float, default=0.9)
     q.add_argument("--level", type=float, default=None, help="default: the suite's level")
+    q.add_argument(
+        "--budgets",
+        type=int,
+        nargs="*",
+        default=[],
+        help="env frames of extra columns: each seed's last evaluation at or before them",
+    )
     q.add_argument("--max-drop", type=float, default=0.1)
     return p
 

@@ -392,7 +392,7 @@ def test_default_job_report_judges_each_variant_against_the_goal(tmp_path):
             w = csv.DictWriter(f, fieldnames=["algo", "seed", "wall_s"])
             w.writeheader()
             w.writerows({"algo": "lapal", "seed": s, "wall_s": 200 + s} for s in range(len(curves)))
-    main(["report", "--out", str(tmp_path)])
+    main(["report", "--out", str(tmp_path), "--budgets", "10016"])
     rows = {
         r.split(" | ")[0].strip("| "): r
         for r in (tmp_path / "table.md").read_text().splitlines()
@@ -402,4 +402,6 @@ def test_default_job_report_judges_each_variant_against_the_goal(tmp_path):
     assert rows["every4"].endswith("| no |") and "| 0.150, 0.010, 0.000 |" in rows["every4"]
     assert rows["gp10"].endswith("| so far |")
     assert "| 200-202 |" in rows["every16"]
+    assert "| at 10,016 frames |" in (tmp_path / "table.md").read_text()
+    assert "| 3 | 0.850, 0.900, 0.700 | 0.930, 0.910, 0.950 |" in rows["every16"]
     assert (tmp_path / "curves.png").stat().st_size > 1000
