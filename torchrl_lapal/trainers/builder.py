@@ -670,11 +670,10 @@ def build_imitation(
         cpp_wrapper=cpp_wrapper,
     )
     rates: float | dict[str, float] = lr
-    if algorithm.trains_cvae or actor_lr is not None:
+    if algorithm.trains_cvae or actor_lr is not None:  # per-group learning rates
         rates = {"actor": lr if actor_lr is None else actor_lr, "critic": lr, "alpha": lr}
-    if algorithm.trains_cvae:  # the decoder is a fourth parameter group of the generator step
-        assert isinstance(rates, dict)
-        rates["decoder"] = lr if decoder_lr is None else decoder_lr
+        if algorithm.trains_cvae:  # the decoder is a fourth parameter group of the generator step
+            rates["decoder"] = lr if decoder_lr is None else decoder_lr
     relabel_inside = fast and not env_reward
     assert adversarial.reward_model is not None  # make_adversarial_updater always sets it
     sac_step = SACUpdater(
