@@ -228,6 +228,7 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         action_spec,
         cvae_state=ckpt.get("cvae") if ckpt is not None else None,
         cvae_path=cfg.cvae.path,
+        env_name=env_name,
         progress=cfg.run.progress,
         compile=cfg.compute.compile_flag,
         **build_options(cfg),

@@ -118,6 +118,13 @@ def test_a_saved_cvae_is_used_as_is_and_a_mismatched_one_refused(demos, tmp_path
         ValueError, match=r"observation_dim 4 \(this run: 12\); action_scale \[2\.0"
     ):
         _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "other")
+    save_cvae(first.cvae, tmp_path / "tagged", metadata={"env": "ArmReach-4"})
+    with pytest.raises(ValueError, match=r"env ArmReach-4 \(this run: ArmReach-3\)"):
+        _build(
+            "lapal", "task_agnostic", demos, cvae_path=tmp_path / "tagged", env_name="ArmReach-3"
+        )
+    _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "tagged", env_name="ArmReach-4")
+    _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "cvae", env_name="ArmReach-3")
     with pytest.raises(ValueError, match="is a folder"):
         _build("lapal", "task_agnostic", demos, cvae_path=tmp_path)
     with pytest.raises(FileNotFoundError, match="not found"):

@@ -274,7 +274,7 @@ class AdversarialRewardUpdater(CompiledStep):
         )
         data = TensorDict(dict(zip(names, tensors, strict=True)), batch_size=[tensors[0].shape[0]])
         out = self.loss(data)
-        total = sum(v for k, v in out.items() if k.startswith("loss_"))
+        total = torch.stack([v for k, v in out.items() if k.startswith("loss_")]).sum()
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
         if self.max_grad_norm is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -431,12 +432,14 @@ def _named(value):
     return value.__name__ if isinstance(value, type) else value
 
 
-def pretrained_cvae_state(path: str | Path, like: ActionCVAE) -> dict:
+def pretrained_cvae_state(path: str | Path, like: ActionCVAE, *, env: str | None = None) -> dict:
     """The ``state_dict`` of the CVAE saved at ``path``, checked against the CVAE ``like``.
 
     Raises ``ValueError`` naming every difference in dimensions, hidden sizes, activation,
-    latent bound or action bounds (a CVAE of another env or ``latent_dim``), and
-    ``FileNotFoundError`` when ``<path>.pt`` or ``<path>.json`` is missing.
+    latent bound or action bounds (a CVAE of another env or ``latent_dim``) and, when
+    ``env`` is given and ``<path>.json`` records one, in the env name (HalfCheetah-v5 and
+    Walker2d-v5 share every dimension and bound), and ``FileNotFoundError`` when
+    ``<path>.pt`` or ``<path>.json`` is missing.
 
     Examples:
         >>> import tempfile
@@ -449,6 +452,12 @@ def pretrained_cvae_state(path: str | Path, like: ActionCVAE) -> dict:
         Traceback (most recent call last):
         ...
         ValueError: cvae.path .../cvae does not fit this run: latent_dim 2 (this run: 4)
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     _ = save_cvae(saved, d + "/cvae", metadata={"env": "Walker2d-v5"})
+        ...     pretrained_cvae_state(d + "/cvae", saved, env="HalfCheetah-v5")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: cvae.path .../cvae does not fit this run: env Walker2d-v5 (this run: HalfCheetah-v5)
     """
     path = Path(path)
     if path.is_dir():
@@ -473,6 +482,9 @@ def pretrained_cvae_state(path: str | Path, like: ActionCVAE) -> dict:
         ours, theirs = getattr(like, name), getattr(saved, name)
         if ours.shape == theirs.shape and not torch.allclose(ours, theirs.to(ours)):
             wrong.append(f"{name} {theirs.tolist()} (this run: {ours.tolist()})")
+    saved_env = json.loads(path.with_suffix(".json").read_text()).get("env")
+    if env is not None and saved_env is not None and saved_env != env:
+        wrong.append(f"env {saved_env} (this run: {env})")
     if wrong:
         raise ValueError(f"cvae.path {path} does not fit this run: " + "; ".join(wrong))
     return saved.state_dict()
@@ -489,6 +501,7 @@ def build_imitation(
     cvae_lr: float = 3e-4,
     cvae_state: dict | None = None,
     cvae_path: str | Path | None = None,
+    env_name: str | None = None,
     cvae_cells: Sequence[int] = (256, 256),
     actor_cells: Sequence[int] = (256, 256, 256),
     critic_cells: Sequence[int] = (256, 256),
@@ -555,6 +568,7 @@ def build_imitation(
             and action bounds must match ``demos``, ``action_spec``, ``latent_dim`` and
             ``cvae_cells`` (``ValueError`` naming what differs otherwise); ``cvae_metrics``
             then holds its fit on ``demos``. LAPAL only.
+        env_name: the run's env, checked against the env ``cvae_path`` records (if any).
         The others are ``examples/lapal_sac.py``'s options (``disc_lr`` is ``discriminator.lr``, ``cvae_iterations`` is ``cvae.iterations``, ``disc_lr_decay_frames`` is ``collector.total_frames`` with ``discriminator.lr_decay=true``, ...).
 
     Examples:
@@ -604,7 +618,7 @@ def build_imitation(
         if cvae_state is not None:
             cvae.load_state_dict(cvae_state)
         elif cvae_path is not None:  # shared: measured on this run's demos, for the log
-            cvae.load_state_dict(pretrained_cvae_state(cvae_path, cvae))
+            cvae.load_state_dict(pretrained_cvae_state(cvae_path, cvae, env=env_name))
             cvae_metrics = cvae_fit(cvae, demos)
         else:
             cvae_metrics = train_cvae(

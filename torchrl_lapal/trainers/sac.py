@@ -176,7 +176,9 @@ class SACUpdater(CompiledStep):
 
     def _eager_step(self, batch: TensorDictBase) -> TensorDictBase:
         losses = self.loss(self._relabel(batch))
-        total = sum(v for k, v in losses.items() if k.startswith("loss_") and v is not None)
+        total = torch.stack(
+            [v for k, v in losses.items() if k.startswith("loss_") and v is not None]
+        ).sum()
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
         self.optimizer.step()
