@@ -22,6 +22,9 @@ return_mean, return_std, normalized_return). ``report`` rewrites those two CSVs 
 and writes ``<out>/curves.png`` and ``<out>/table.md``; at each budget a run counts
 with its last evaluation at or before the budget, and runs that have not reached
 the budget yet are left out of that column (its ``n`` says how many seeds count).
+``report --include <folder>`` adds another folder's curves (same env) to the table and
+figure, and ``--up-to <frames>`` leaves out later evaluations, so runs made elsewhere
+are compared at equal frames.
 Extra ``group.key=value`` arguments after ``run``'s options go to ``examples/lapal_sac.py``
 (Hydra overrides, e.g. ``discriminator.gradient_penalty=10``).
 """
@@ -266,6 +269,21 @@ def cmd_report(args) -> None:
     curves = read_csv(args.out / "curves.csv")
     results = read_csv(args.out / "results.csv")
     envs = sorted({c["env"] for c in curves})
+    included: list[str] = []
+    for other in args.include:  # another folder's finished runs, drawn and tabulated beside these
+        theirs = read_csv(other / "curves.csv")
+        if {c["env"] for c in theirs} != set(envs):
+            raise SystemExit(
+                f"--include {other} holds {sorted({c['env'] for c in theirs})}, this report {envs}"
+            )
+        clash = {(c["algo"], c["seed"]) for c in theirs} & {(c["algo"], c["seed"]) for c in curves}
+        if clash:
+            raise SystemExit(f"--include {other}: (algo, seed) {sorted(clash)} is here too")
+        curves += theirs
+        runs = sorted({(c["algo"], c["seed"]) for c in theirs})
+        included.append(f"`{other}` ({', '.join(f'{a} seed {seed}' for a, seed in runs)})")
+    if args.up_to is not None:
+        curves = [c for c in curves if int(c["env_frames"]) <= args.up_to]
     algos = sorted({c["algo"] for c in curves}, reverse=True)  # lapal before gail
     budgets = sorted(args.budgets or [max(int(c["env_frames"]) for c in curves)])
     lines = [
@@ -297,6 +315,13 @@ def cmd_report(args) -> None:
             "",
             f"Runs: {len(results)}, wall time per run {min(walls):.0f}-{max(walls):.0f} s.",
         ]
+    if included:
+        lines += [
+            "",
+            "Curves included from " + "; ".join(included) + " (wall times in their own tables).",
+        ]
+    if args.up_to is not None:
+        lines += ["", f"Evaluations after {args.up_to:,} frames are left out."]
     lines += ["", "Command: `python benchmarks/imitation.py " + " ".join(sys.argv[1:]) + "`", ""]
     (args.out / "table.md").write_text("\n".join(lines))
     print("\n".join(lines))
@@ -380,6 +405,16 @@ def parser() -> argparse.ArgumentParser:
     q = sub.add_parser("report", help="figure and table of <out>/runs (via its tidy CSVs)")
     q.add_argument("--out", type=Path, required=True)
     q.add_argument("--budgets", type=int, nargs="*", default=None)
+    q.add_argument(
+        "--include",
+        type=Path,
+        nargs="*",
+        default=[],
+        help="other benchmark folders (same env) whose curves.csv joins this table and figure",
+    )
+    q.add_argument(
+        "--up-to", type=int, default=None, help="leave out evaluations after this many frames"
+    )
     return p
 
 

@@ -147,6 +147,47 @@ def test_report_counts_a_run_continued_since_the_last_tidy_csvs(tmp_path):
     assert "200,0.9" in (tmp_path / "curves.csv").read_text()
 
 
+def test_report_includes_another_folders_curves_up_to_a_frame_budget(tmp_path):
+    """``report --include``: a reference run made elsewhere joins the table, cut at ``--up-to``."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import imitation
+
+    def finished(out, algo, rows, env="E"):
+        run = out / "runs" / f"{env}__{algo}__0"
+        run.mkdir(parents=True)
+        summary = {"env": env, "algo": algo, "seed": 0, "wall_s": 10.0, "env_frames": 300}
+        (run / "summary.json").write_text(json.dumps(summary))
+        (run / "eval.csv").write_text("env_frames,normalized_return\n" + rows)
+        imitation.write_tidy(out)
+
+    here, there, elsewhere = tmp_path / "here", tmp_path / "there", tmp_path / "elsewhere"
+    finished(here, "lapal_task_aware", "0,0.0\n100,0.2\n200,0.3\n")
+    finished(there, "lapal", "0,0.0\n100,0.6\n200,0.8\n300,0.1\n")  # falls after the budget
+    finished(elsewhere, "lapal", "0,0.0\n", env="F")
+    imitation.main(
+        [
+            "report",
+            "--out",
+            str(here),
+            "--budgets",
+            "200",
+            "--include",
+            str(there),
+            "--up-to",
+            "200",
+        ]
+    )
+    table = (here / "table.md").read_text()
+    assert "| lapal_task_aware | 0.300 (n=1) | 0.000 (n=1) |" in table
+    assert "| lapal | 0.800 (n=1) | 0.000 (n=1) |" in table  # the 0.1 at 300 is cut
+    assert f"`{there}` (lapal seed 0)" in table and "after 200 frames are left out" in table
+    assert "lapal,0" not in (here / "curves.csv").read_text()  # its own CSVs stay its own
+    with pytest.raises(SystemExit, match="holds \\['F'\\], this report \\['E'\\]"):
+        imitation.main(["report", "--out", str(here), "--include", str(elsewhere)])
+    with pytest.raises(SystemExit, match="is here too"):
+        imitation.main(["report", "--out", str(here), "--include", str(here)])
+
+
 def test_largest_drop_measures_falls_below_the_running_best():
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from imitation import largest_drop
