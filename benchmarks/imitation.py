@@ -276,12 +276,12 @@ def cmd_report(args) -> None:
             raise SystemExit(
                 f"--include {other} holds {sorted({c['env'] for c in theirs})}, this report {envs}"
             )
-        clash = {(c["algo"], c["seed"]) for c in theirs} & {(c["algo"], c["seed"]) for c in curves}
+        runs = {(c["algo"], c["seed"]) for c in theirs}
+        clash = runs & {(c["algo"], c["seed"]) for c in curves}
         if clash:
             raise SystemExit(f"--include {other}: (algo, seed) {sorted(clash)} is here too")
         curves += theirs
-        runs = sorted({(c["algo"], c["seed"]) for c in theirs})
-        included.append(f"`{other}` ({', '.join(f'{a} seed {seed}' for a, seed in runs)})")
+        included.append(f"`{other}` ({', '.join(f'{a} seed {s}' for a, s in sorted(runs))})")
     if args.up_to is not None:
         curves = [c for c in curves if int(c["env_frames"]) <= args.up_to]
     algos = sorted({c["algo"] for c in curves}, reverse=True)  # lapal before gail
