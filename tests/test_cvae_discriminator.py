@@ -32,6 +32,28 @@ def test_cvae_latent_dimension_one_is_not_enough(arm_demos):
     assert one > 2 * two
 
 
+def test_cvae_observation_noise_moves_the_action_into_the_latent():
+    """Actions that are a function of the state: the decoder reads the state, unless training
+    noises the states so much that only the latent still tells the action."""
+    torch.manual_seed(0)
+    obs = torch.randn(2048, 3)
+    demos = TensorDict(observation=obs, action=torch.tanh(obs[:, :2]), batch_size=[2048])
+
+    def spread_over_latents(noise: float) -> float:
+        torch.manual_seed(0)
+        cvae = ActionCVAE(3, 2, latent_dim=2, num_cells=(64, 64))
+        train_cvae(
+            cvae, demos, iterations=600, lr=3e-3, beta=1e-4, observation_noise=noise, progress=False
+        )
+        with torch.no_grad():
+            decoded = torch.stack([cvae.decode(obs, torch.rand(2048, 2) * 2 - 1) for _ in range(8)])
+        return float(decoded.var(0).mean())
+
+    assert spread_over_latents(5.0) > 5 * spread_over_latents(0.0)
+    with pytest.raises(ValueError, match="observation_noise"):
+        train_cvae(ActionCVAE(3, 2), demos, iterations=1, observation_noise=-1.0, progress=False)
+
+
 def test_cvae_loss_keys_and_beta():
     cvae = ActionCVAE(4, 3, latent_dim=2, num_cells=(16,))
     data = TensorDict(obs=torch.randn(32, 4), act=torch.rand(32, 3) * 2 - 1, batch_size=[32])

@@ -23,14 +23,22 @@ def train_cvae(
     beta: float = 1e-3,
     observation_key="observation",
     action_key="action",
+    observation_noise: float = 0.0,
     progress: bool = True,
 ) -> dict[str, float]:
     """Pre-trains the CVAE on expert ``(observation, action)`` pairs (Algorithm 1, line 3).
 
+    ``observation_noise`` adds Gaussian noise of that many standard deviations of each
+    observation dimension (measured on ``demos``) to the states of every training batch,
+    so the decoder also sees states near the demonstrated ones (0: the states as they are).
+
     Returns the final reconstruction MSE (per action dimension) and KL, measured
     on the whole demonstration set with the deterministic encoder.
     """
+    if observation_noise < 0:
+        raise ValueError(f"observation_noise must be >= 0, got {observation_noise}")
     demos = demos.select(observation_key, action_key).to(cvae.action_loc.device)
+    obs_std = demos[observation_key].float().std(0) * observation_noise
     loss_fn = CVAELoss(cvae, beta=beta)
     loss_fn.set_keys(observation=observation_key, action=action_key)
     buffer = TensorDictReplayBuffer(
@@ -42,7 +50,11 @@ def train_cvae(
     cvae.train()
     bar = tqdm(range(iterations), desc="CVAE", disable=not progress, mininterval=1.0)
     for it in bar:
-        out = loss_fn(buffer.sample())
+        batch = buffer.sample()
+        if observation_noise:
+            obs = batch[observation_key]
+            batch[observation_key] = obs + obs_std.to(obs.dtype) * torch.randn_like(obs)
+        out = loss_fn(batch)
         loss = out["loss_reconstruction"] + out["loss_kl"]
         optim.zero_grad(set_to_none=True)
         loss.backward()
