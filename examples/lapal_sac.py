@@ -84,6 +84,7 @@ def build_options(cfg: LapalSACConfig) -> dict:
         "cvae_iterations": cvae.iterations,
         "cvae_beta": cvae.beta,
         "cvae_lr": cvae.lr,
+        "cvae_observation_noise": cvae.observation_noise,
         "actor_cells": tuple(sac.actor_cells),
         "critic_cells": tuple(sac.critic_cells),
         "sac_loss": sac.loss,

@@ -40,6 +40,7 @@ cvae:
   iterations: 4000
   beta: 0.001
   lr: 0.0003
+  observation_noise: 0.0
   path: null
 discriminator:
   lr: 0.0003

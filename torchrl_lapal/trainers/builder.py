@@ -499,6 +499,7 @@ def build_imitation(
     cvae_iterations: int = 4_000,
     cvae_beta: float = 1e-3,
     cvae_lr: float = 3e-4,
+    cvae_observation_noise: float = 0.0,
     cvae_state: dict | None = None,
     cvae_path: str | Path | None = None,
     env_name: str | None = None,
@@ -628,6 +629,7 @@ def build_imitation(
                 batch_size=batch_size,
                 lr=cvae_lr,
                 beta=cvae_beta,
+                observation_noise=cvae_observation_noise,
                 progress=progress,
             )
         cvae.eval().requires_grad_(algorithm.trains_cvae)

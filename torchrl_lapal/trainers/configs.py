@@ -268,6 +268,11 @@ class CVAEConfig(_Checks):
     iterations: int = option(4_000, "CVAE pre-training steps (authors: 100k on MuJoCo)")
     beta: float = option(1e-3, "KL weight of the CVAE")
     lr: float = option(3e-4, "CVAE learning rate")
+    observation_noise: float = option(
+        0.0,
+        "Gaussian noise added to the states of each CVAE training batch, in standard "
+        "deviations of each observation dimension (0: none)",
+    )
     path: str | None = option(
         None,
         "a trained CVAE (<run>/cvae or <run>/best_cvae: the stem of its .pt/.json pair) used "
@@ -276,7 +281,7 @@ class CVAEConfig(_Checks):
 
     def __post_init__(self) -> None:
         self.positive("latent_dim", "iterations", "lr")
-        self.non_negative("beta")
+        self.non_negative("beta", "observation_noise")
 
 
 @dataclass
