@@ -117,6 +117,23 @@ def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen 
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
 
 
+def renormalized(row: dict) -> str:
+    """An eval.csv row's normalized return, from its return and references (6 decimals).
+
+    eval.csv rounds the normalized return to 4 decimals; rounding that again to the
+    tables' 3 would be off by one at ties, so it is computed afresh where it can be.
+    """
+    try:
+        ret, expert, rand = (
+            float(row[k]) for k in ("return_mean", "expert_return", "random_return")
+        )
+    except (KeyError, TypeError, ValueError):  # no references: eval.csv's own value
+        return row["normalized_return"]
+    if expert == rand:
+        return row["normalized_return"]
+    return f"{(ret - rand) / (expert - rand):.6f}"
+
+
 def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
     """``results.csv`` and ``curves.csv`` from the finished runs under ``<out>/runs``."""
     results, curves = [], []
@@ -134,6 +151,7 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
             continue
         with open(eval_csv) as f:
             for r in csv.DictReader(f):
+                r = {**r, "normalized_return": renormalized(r)}
                 curves.append({"env": row["env"], "algo": row["algo"], "seed": row["seed"], **r})
     for name, rows, keys in (
         ("results.csv", results, RESULT_KEYS),

@@ -130,6 +130,24 @@ def test_tidy_results_count_a_resumed_runs_whole_wall_time(tmp_path):
     assert len(results) == 2 and [c["algo"] for c in curves] == ["lapal"]
 
 
+def test_tidy_curves_recompute_the_normalized_return_from_the_returns(tmp_path):
+    """eval.csv rounds to 4 decimals; the tables' 3 come from the returns, not from that."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import write_tidy
+
+    run = tmp_path / "runs" / "E__lapal__0"
+    run.mkdir(parents=True)
+    (run / "summary.json").write_text(json.dumps({"env": "E", "seed": 0, "wall_s": 1.0}))
+    (run / "eval.csv").write_text(
+        "env_frames,return_mean,normalized_return,expert_return,random_return\n"
+        "0,2281.8034,0.5545,4049.1202,81.9839\n"  # 0.554511...: 0.555, where 0.5545 gives 0.554
+        "1,5.0,0.25,,\n"  # no references: eval.csv's own value
+    )
+    _, curves = write_tidy(tmp_path)
+    assert f"{float(curves[0]['normalized_return']):.3f}" == "0.555"
+    assert curves[1]["normalized_return"] == "0.25"
+
+
 def test_report_counts_a_run_continued_since_the_last_tidy_csvs(tmp_path):
     """``report`` reads the run folders, not CSVs left from an earlier ``run``."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
