@@ -4,7 +4,7 @@
 # frames (2 seeds). Differs from the authors: one env with one SAC update per frame (the
 # regime that trained the expert) and a discriminator gradient penalty of weight 10; without
 # the penalty it stayed below 0.33 (benchmarks/mujoco/walker2d_utd1, walker2d_long), and with
-# it in 8 envs at an eighth of the updates it reached 0.554 at 1M frames (GAIL 0.669, seed 0,
+# it in 8 envs at an eighth of the updates it reached 0.555 at 1M frames (GAIL 0.669, seed 0,
 # benchmarks/mujoco/walker2d_gp_8env). The authors' Walker2d CVAE (60k iterations, KL weight
 # 1e-4). Fixed 1000-step episodes (no termination when unhealthy), as the demonstrations have.
 env:
