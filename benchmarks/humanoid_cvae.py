@@ -79,6 +79,7 @@ VARIANTS: dict[str, tuple[dict, str]] = {
     "beta1e-5": ({"beta": 1e-5}, "KL weight 1e-5"),
     "latent8": ({"latent_dim": 8}, "8 latent dimensions"),
     "obs_noise0.1": ({"obs_noise": 0.1}, "state noise of 0.1 std in each training batch"),
+    "obs_noise0.3": ({"obs_noise": 0.3}, "state noise of 0.3 std in each training batch"),
     "stochastic_beta1e-5": (
         {"demos": "stochastic", "beta": 1e-5},
         "stochastic demonstrations and KL weight 1e-5",
@@ -170,6 +171,7 @@ def references() -> dict:
         return json.loads(path.read_text())
     env = eval_env()
     expert = load_policy(EXPERT, info=policy_metadata(EXPERT))
+    torch.manual_seed(EVAL_SEED)  # the random actions, so the reference repeats
     refs = {
         "expert_return": episode_mean(env, expert),
         "random_return": episode_mean(env, random_policy(env)),
