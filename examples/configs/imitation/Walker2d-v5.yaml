@@ -1,7 +1,7 @@
 # @package _global_
 # LAPAL / GAIL on Walker2d-v5 (env=Walker2d-v5 of examples/lapal_sac.py).
-# Measured (benchmarks/mujoco/walker2d_utd1_gp): task-agnostic LAPAL 0.973 ± 0.025 at 440k
-# frames (2 seeds). Differs from the authors: one env with one SAC update per frame (the
+# Measured (benchmarks/mujoco/walker2d_utd1_gp): task-agnostic LAPAL 0.929 ± 0.066 at 440k
+# frames (3 seeds), GAIL 1.160 (seed 0). Differs from the authors: one env with one SAC update per frame (the
 # regime that trained the expert) and a discriminator gradient penalty of weight 10; without
 # the penalty it stayed below 0.33 (benchmarks/mujoco/walker2d_utd1, walker2d_long), and with
 # it in 8 envs at an eighth of the updates it reached 0.555 at 1M frames (GAIL 0.669, seed 0,
