@@ -348,6 +348,31 @@ def test_diagnose_measures_what_the_decoder_and_discriminator_read():
     assert seeing["pairs"] == 512 and seeing["posterior_std_median"] > 0
 
 
+def test_humanoid_cvae_authority_is_zero_for_a_latent_blind_decoder():
+    """The latent's authority: decoded variance over random latents / expert action variance."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from humanoid_cvae import latent_authority
+
+    from torchrl_lapal.modules import ActionCVAE
+
+    torch.manual_seed(0)
+    obs, act = torch.randn(256, 5), torch.rand(256, 3) * 2 - 1
+    cvae = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,))
+    seeing = latent_authority(cvae, obs, act)
+    assert seeing == latent_authority(cvae, obs, act)  # seeded latents: it repeats
+    assert seeing["action_variance"] == pytest.approx(float(act.var(0).mean()))
+    assert seeing["authority"] == pytest.approx(
+        seeing["decoded_variance_over_latents"] / seeing["action_variance"]
+    )
+    assert seeing["authority"] > 1e-3
+    with torch.no_grad():  # zero the weights that read the latent (the last inputs)
+        cvae.decoder[0].weight[:, 5:] = 0
+    blind = latent_authority(cvae, obs, act)
+    assert blind["authority"] == pytest.approx(0.0, abs=1e-10)
+    # at the box's centre the latent's weights multiply zeros: the same action either way
+    assert blind["centre_latent_mse"] == pytest.approx(seeing["centre_latent_mse"])
+
+
 DIAGNOSE = [sys.executable, str(ROOT / "benchmarks" / "diagnose.py")]
 
 
