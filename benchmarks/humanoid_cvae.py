@@ -4,6 +4,7 @@ Usage::
 
     python benchmarks/humanoid_cvae.py run --variants control stochastic beta1e-5 latent8 obs_noise0.1
     python benchmarks/humanoid_cvae.py report
+    python benchmarks/humanoid_cvae.py curves   # the 1M-frame imitation runs, per CVAE setting
 
 On Humanoid-v5 the CVAE of the imitation preset (latent 4, KL weight 1e-4, deterministic
 expert demonstrations) decodes nearly the same action whatever the latent: uniform random
@@ -281,6 +282,66 @@ def report(reference: Path | None) -> str:
     return text
 
 
+#: label -> benchmark folder of 1M-frame task-agnostic LAPAL runs on the Humanoid-v5 preset
+IMITATION_RUNS = {
+    "preset (control)": ROOT / "benchmarks" / "mujoco" / "humanoid_1m",
+    "stochastic demonstrations": ROOT / "benchmarks" / "mujoco" / "humanoid_stochastic",
+    "state noise 0.3": ROOT / "benchmarks" / "mujoco" / "humanoid_obs_noise",
+}
+
+
+def imitation_curves(runs: dict[str, Path] = IMITATION_RUNS) -> dict[tuple[str, int], list]:
+    """(label, seed) -> [(env frames, normalized return)] of each folder's LAPAL runs.
+
+    Reads each folder's ``curves.csv`` (written by ``benchmarks/imitation.py report``).
+    """
+    import csv
+
+    out: dict[tuple[str, int], list] = {}
+    for label, folder in runs.items():
+        table = folder / "curves.csv"
+        if not table.is_file():
+            raise SystemExit(f"{table} not found: run `benchmarks/imitation.py report` there")
+        with table.open() as f:
+            for row in csv.DictReader(f):
+                if row["algo"] == "lapal":
+                    out.setdefault((label, int(row["seed"])), []).append(
+                        (int(row["env_frames"]), float(row["normalized_return"]))
+                    )
+    return {k: sorted(v) for k, v in out.items()}
+
+
+def plot_curves(curves: dict[tuple[str, int], list], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.0, 3.8), dpi=110)
+    colours: dict[str, str] = {}
+    for (label, seed), points in curves.items():
+        colour = colours.setdefault(label, f"C{len(colours)}")
+        ax.plot(
+            [x for x, _ in points],
+            [y for _, y in points],
+            ls=("-", "--", ":")[seed % 3],
+            marker=".",
+            color=colour,
+            label=f"{label}, seed {seed}",
+        )
+    ax.axhline(1.0, color="k", ls="--", lw=0.8, label="expert")
+    ax.set_title("Humanoid-v5, task-agnostic LAPAL, per CVAE setting")
+    ax.set_xlabel("env frames")
+    ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
+    ax.set_ylabel("normalized return")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -292,10 +353,14 @@ def main(argv=None) -> None:
     run.add_argument("--threads", type=int, default=1)
     rep = sub.add_parser("report", help="table.md over the finished variants")
     rep.add_argument("--reference", type=Path, default=None)
+    sub.add_parser("curves", help="imitation.png: the 1M-frame LAPAL runs per CVAE setting")
     args = parser.parse_args(argv)
     if args.command == "run":
         for name in args.variants:
             run_variant(name, args.iterations, args.threads)
+    elif args.command == "curves":
+        plot_curves(imitation_curves(), OUT / "imitation.png")
+        print(f"wrote {OUT / 'imitation.png'}")
     else:
         report(args.reference)
 

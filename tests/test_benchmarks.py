@@ -373,6 +373,23 @@ def test_humanoid_cvae_authority_is_zero_for_a_latent_blind_decoder():
     assert blind["centre_latent_mse"] == pytest.approx(seeing["centre_latent_mse"])
 
 
+def test_humanoid_cvae_curves_read_each_folders_lapal_seeds(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from humanoid_cvae import imitation_curves, plot_curves
+
+    header = "env,algo,seed,env_frames,normalized_return\n"
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "curves.csv").write_text(
+        header + "H,lapal,0,50,0.2\nH,lapal,0,0,0.1\nH,gail,0,0,0.9\nH,lapal,1,0,0.3\n"
+    )
+    curves = imitation_curves({"a": tmp_path / "a"})
+    assert curves == {("a", 0): [(0, 0.1), (50, 0.2)], ("a", 1): [(0, 0.3)]}
+    plot_curves(curves, tmp_path / "c.png")
+    assert (tmp_path / "c.png").stat().st_size > 1000
+    with pytest.raises(SystemExit, match=r"curves\.csv not found"):
+        imitation_curves({"b": tmp_path / "b"})
+
+
 DIAGNOSE = [sys.executable, str(ROOT / "benchmarks" / "diagnose.py")]
 
 
