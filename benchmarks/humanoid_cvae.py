@@ -295,19 +295,15 @@ def imitation_curves(runs: dict[str, Path] = IMITATION_RUNS) -> dict[tuple[str, 
 
     Reads each folder's ``curves.csv`` (written by ``benchmarks/imitation.py report``).
     """
-    import csv
+    from imitation import read_csv  # benchmarks/ is on sys.path
 
     out: dict[tuple[str, int], list] = {}
     for label, folder in runs.items():
-        table = folder / "curves.csv"
-        if not table.is_file():
-            raise SystemExit(f"{table} not found: run `benchmarks/imitation.py report` there")
-        with table.open() as f:
-            for row in csv.DictReader(f):
-                if row["algo"] == "lapal":
-                    out.setdefault((label, int(row["seed"])), []).append(
-                        (int(row["env_frames"]), float(row["normalized_return"]))
-                    )
+        for row in read_csv(folder / "curves.csv"):
+            if row["algo"] == "lapal":
+                out.setdefault((label, int(row["seed"])), []).append(
+                    (int(row["env_frames"]), float(row["normalized_return"]))
+                )
     return {k: sorted(v) for k, v in out.items()}
 
 

@@ -386,7 +386,7 @@ def test_humanoid_cvae_curves_read_each_folders_lapal_seeds(tmp_path):
     assert curves == {("a", 0): [(0, 0.1), (50, 0.2)], ("a", 1): [(0, 0.3)]}
     plot_curves(curves, tmp_path / "c.png")
     assert (tmp_path / "c.png").stat().st_size > 1000
-    with pytest.raises(SystemExit, match=r"curves\.csv not found"):
+    with pytest.raises(FileNotFoundError, match=r"curves\.csv not found"):
         imitation_curves({"b": tmp_path / "b"})
 
 
