@@ -88,6 +88,14 @@ HUMANOID_VARIANTS: dict[str, tuple[list[str], str]] = {
         [HUMANOID_CVAE, "collector.init_random_frames=0"],
         "no uniform random latent actions before the first update",
     ),
+    "prior0.05": (
+        [HUMANOID_CVAE, "sac.latent_prior_weight=0.05"],
+        "the actor pulled towards the CVAE's prior, weight 0.05 of the mean |Q|",
+    ),
+    "prior0.2": (
+        [HUMANOID_CVAE, "sac.latent_prior_weight=0.2"],
+        "the actor pulled towards the CVAE's prior, weight 0.2 of the mean |Q|",
+    ),
 }
 
 

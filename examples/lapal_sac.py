@@ -97,6 +97,7 @@ def build_options(cfg: LapalSACConfig) -> dict:
         "buffer_size": sac.buffer_size,
         "utd": sac.utd,
         "actor_delay_frames": sac.actor_delay_frames,
+        "latent_prior_weight": sac.latent_prior_weight,
         "env_reward": sac.env_reward,
         "decoder_lr": aware.decoder_lr,
         "encoder_lr": aware.encoder_lr,

@@ -206,6 +206,19 @@ def test_actor_delay_is_refused_without_per_group_rates(demos):
 
 
 @pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
+def test_latent_prior_weight_reaches_the_sac_loss(demos, mode):
+    _, run = _build("lapal", mode, demos, latent_prior_weight=0.1)
+    assert run.loss.latent_prior_weight == pytest.approx(0.1)
+
+
+def test_latent_prior_weight_is_refused_where_there_is_no_latent_policy(demos):
+    with pytest.raises(ValueError, match="gail has no latent space"):
+        _build("gail", "task_agnostic", demos, latent_prior_weight=0.1)
+    with pytest.raises(ValueError, match="latent_prior_weight needs sac_loss='fast'"):
+        _build("lapal", "task_agnostic", demos, latent_prior_weight=0.1, sac_loss="torchrl")
+
+
+@pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
 def test_the_actor_gets_its_own_learning_rate(demos, mode):
     _, run = _build("lapal", mode, demos, actor_lr=3e-5, decoder_lr=1e-4)
     lrs = {g["name"]: g["lr"] for g in run.sac_step.optimizer.param_groups}

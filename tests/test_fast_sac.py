@@ -96,6 +96,69 @@ def test_each_loss_term_reaches_only_its_parameters():
             assert touched == (name == owner), (term, name)
 
 
+def _prior_pair(weight, alpha_init=0.3):
+    """Two FastSACLosses with identical parameters, without and with the latent prior."""
+    spec, actor, critic = _nets()
+    kw = {"action_spec": spec, "alpha_init": alpha_init}
+    plain = FastSACLoss(actor, critic, **kw)
+    pulled = FastSACLoss(*_nets()[1:], **kw, latent_prior_weight=weight)
+    for loss in (plain, pulled):
+        loss.make_value_estimator(gamma=0.9)
+    pulled.load_state_dict(plain.state_dict())
+    return plain, pulled
+
+
+def test_latent_prior_adds_its_term_to_the_actor_loss_only():
+    weight = 0.7
+    plain, pulled = _prior_pair(weight)
+    tensors = plain.batch_tensors(_batch())
+    next_noise, noise = plain.draw_noise(tensors[0])
+    outs = [
+        loss.functional_objective(
+            loss.parameter_groups(), loss.target_parameters(), tensors, next_noise, noise
+        )
+        for loss in (plain, pulled)
+    ]
+    # The term, from the actor's sample and the critics (computed here, not by the loss).
+    obs = tensors[0]
+    action, _ = plain.sample_action(plain.parameter_groups()["actor"], obs, noise)
+    q = plain._critic_ensemble(plain.parameter_groups()["critic"], obs, action).min(0).values
+    term = weight * q.abs().mean() * 0.5 * action.pow(2).sum(-1).mean()
+    assert term > 0
+    torch.testing.assert_close(outs[1][0], outs[0][0] + term)
+    for name, a, b in zip(plain.output_names[1:], outs[0][1:], outs[1][1:]):
+        torch.testing.assert_close(a, b, msg=name)  # critic, temperature: untouched
+
+
+def test_latent_prior_pulls_the_policy_towards_the_prior_centre():
+    batch = _batch()
+
+    def mean_abs_action(weight):
+        torch.manual_seed(3)
+        _, loss = _prior_pair(weight, alpha_init=1e-4)  # next to no entropy bonus
+        actor = loss.parameter_groups()["actor"]
+        with torch.no_grad():  # start in a corner of the box: tanh(1.5) = 0.91
+            actor[-1][:ACT] += 1.5  # the last layer's bias, loc half
+        opt = torch.optim.Adam(actor, lr=1e-2)
+        for _ in range(50):
+            opt.zero_grad()
+            loss(batch.clone())["loss_actor"].backward()
+            opt.step()
+        with torch.no_grad():
+            loc, _ = loss._loc_scale(actor, batch["observation"])
+        return loc.tanh().abs().mean().item()
+
+    free, pulled = mean_abs_action(0.0), mean_abs_action(5.0)
+    assert pulled < 0.5 * free, (free, pulled)
+
+
+def test_latent_prior_weight_is_checked():
+    spec, actor, critic = _nets()
+    for bad in (-1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="latent_prior_weight must be finite and >= 0"):
+            FastSACLoss(actor, critic, action_spec=spec, latent_prior_weight=bad)
+
+
 def _relabel_fn():
     w = torch.randn(OBS + ACT)
     return lambda obs, act: torch.cat([obs, act], -1) @ w

@@ -62,6 +62,7 @@ sac:
   buffer_size: 1000000
   utd: 1.0
   actor_delay_frames: 0
+  latent_prior_weight: 0.0
   env_reward: false
 task_aware:
   consistency_weight: 1.0

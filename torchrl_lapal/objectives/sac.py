@@ -36,6 +36,19 @@ The losses are those of SAC v2 with automatic entropy tuning, exactly as in
 averaged over the batch, with :math:`\ell` the ``loss_function`` (``"smooth_l1"``
 by default, like ``SACLoss``) and :math:`d` the ``terminated`` flag.
 
+One option goes beyond ``SACLoss``: ``latent_prior_weight`` :math:`w > 0` (default 0,
+for a LAPAL latent policy) adds a pull towards the CVAE's prior
+:math:`p(\bar a) = \mathcal N(0, I)`, whose centre the decoder maps to the expert's
+mean behaviour, to the actor loss,
+
+.. math::
+
+    L_\pi \mathrel{+}= w\,\overline{|Q|}\;\tfrac12 \lVert \tilde a \rVert^2,
+
+with :math:`\overline{|Q|}` the batch's mean :math:`|\min_i Q_{\theta_i}(s, \tilde a)|`
+(no gradient), as TD3+BC scales its behaviour-cloning term, so that one weight fits
+reward scales that differ by orders of magnitude.
+
 Supported networks are the ones :func:`~torchrl_lapal.modules.sac.make_sac_actor`
 and :func:`~torchrl_lapal.modules.sac.make_sac_critic` build (and any TorchRL
 actor/critic of the same shape): an MLP actor ending in a ``NormalParamExtractor``
@@ -123,7 +136,19 @@ class FastSACLoss(SACLoss):
     output_names: tuple[str, ...] = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
     _defer_build = False
 
-    def __init__(self, actor_network, qvalue_network, value_network=None, **kwargs) -> None:
+    def __init__(
+        self,
+        actor_network,
+        qvalue_network,
+        value_network=None,
+        *,
+        latent_prior_weight: float = 0.0,
+        **kwargs,
+    ) -> None:
+        if not (math.isfinite(latent_prior_weight) and latent_prior_weight >= 0):
+            raise ValueError(
+                f"latent_prior_weight must be finite and >= 0, got {latent_prior_weight}"
+            )
         if value_network is not None:
             raise ValueError("FastSACLoss implements SAC v2 (no state-value network)")
         for option, default in (
@@ -147,6 +172,8 @@ class FastSACLoss(SACLoss):
         if kwargs["use_prioritized_weights"] not in (False, "auto"):
             raise ValueError("FastSACLoss does not apply prioritized-replay weights")
         super().__init__(actor_network, qvalue_network, **kwargs)
+        #: Weight of the actor's pull towards the latent prior (module docstring); 0: SAC.
+        self.latent_prior_weight = float(latent_prior_weight)
         self.target_entropy  # noqa: B018 - SACLoss creates this buffer lazily; not inside a transform
         if not self._defer_build:  # subclasses that add networks build once those exist
             self._build_program()
@@ -360,14 +387,20 @@ class FastSACLoss(SACLoss):
         q = _ensemble_tail(critic_params, h0, action, w_act, self._critic_activations)
         distance = _DISTANCES[self.loss_function]
         loss_qvalue = distance(q, target.expand_as(q), reduction="none").sum(0).mean()
-        new_action, log_prob = self.sample_action(actor_params, observation, noise)
+        policy_action, log_prob = self.sample_action(actor_params, observation, noise)
+        new_action = policy_action
         if to_critic is not None:
-            new_action = to_critic(observation, new_action)
+            new_action = to_critic(observation, policy_action)
         fixed = [p.detach() for p in critic_params]
-        q_pi = _ensemble_tail(
-            fixed, h0.detach(), new_action, w_act.detach(), self._critic_activations
+        q_pi = (
+            _ensemble_tail(fixed, h0.detach(), new_action, w_act.detach(), self._critic_activations)
+            .min(0)
+            .values
         )
-        loss_actor = (alpha * log_prob - q_pi.min(0).values).mean()
+        loss_actor = (alpha * log_prob - q_pi).mean()
+        if self.latent_prior_weight > 0:  # a Python constant: no branch in the compiled graph
+            prior = 0.5 * policy_action.pow(2).sum(-1).mean()
+            loss_actor = loss_actor + self.latent_prior_weight * q_pi.detach().abs().mean() * prior
         loss_alpha = (-log_alpha * (log_prob.detach() + self.target_entropy)).mean()
         return loss_actor, loss_qvalue, loss_alpha, alpha, -log_prob.detach().mean()
 

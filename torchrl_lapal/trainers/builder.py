@@ -527,6 +527,7 @@ def build_imitation(
     buffer_size: int = 1_000_000,
     utd: float = 1.0,
     actor_delay_frames: int = 0,
+    latent_prior_weight: float = 0.0,
     compile: bool | str = "auto",
     compile_discriminator: bool | str | None = None,
     compile_mode: str | None = None,
@@ -557,6 +558,9 @@ def build_imitation(
         actor_delay_frames: env frames before the actor and temperature (and the
             task-aware decoder) take their first step (:class:`ImitationStep`); the
             critic and the discriminator learn from the first update. Needs ``sac_loss="fast"``.
+        latent_prior_weight: weight of the actor's pull towards the CVAE's prior, scaled
+            by the batch's mean :math:`|Q|` (:class:`~torchrl_lapal.FastSACLoss`); 0
+            (default) is plain SAC. LAPAL only; needs ``sac_loss="fast"``.
         compile: ``"auto"``, ``True`` or ``False`` for the SAC step and the discriminator
             update (the latter runs eagerly with a gradient penalty or spectral norm).
         compile_discriminator: the discriminator update's own setting (default: ``compile``).
@@ -596,6 +600,13 @@ def build_imitation(
         raise ValueError("actor_lr needs sac_loss='fast' (per-group learning rates)")
     if actor_delay_frames and sac_loss != "fast":
         raise ValueError("actor_delay_frames needs sac_loss='fast' (per-group learning rates)")
+    if latent_prior_weight and not algorithm.uses_cvae:
+        raise ValueError(
+            f"latent_prior_weight pulls a latent policy towards the CVAE's prior; "
+            f"{algorithm.label} has no latent space"
+        )
+    if latent_prior_weight and sac_loss != "fast":
+        raise ValueError("latent_prior_weight needs sac_loss='fast' (FastSACLoss)")
     if algorithm.trains_cvae and sac_loss != "fast":
         raise ValueError("task-aware LAPAL needs sac_loss='fast' (TaskAwareSACLoss)")
     if compile not in (True, False, "auto"):
@@ -647,6 +658,7 @@ def build_imitation(
             cvae=cvae,
             mode=algorithm.mode,
             consistency_weight=consistency_weight,
+            latent_prior_weight=latent_prior_weight,
             **sac_kw,
         )
     else:

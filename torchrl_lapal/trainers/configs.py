@@ -328,6 +328,11 @@ class SACConfig(_Checks):
         "first step; the critic and the discriminator learn from the first update; needs "
         "sac.loss=fast",
     )
+    latent_prior_weight: float = option(
+        0.0,
+        "LAPAL: weight of the actor's pull towards the CVAE's prior N(0, I), scaled by the "
+        "batch's mean |Q| (0: plain SAC); needs sac.loss=fast",
+    )
     env_reward: bool = option(
         False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
     )
@@ -343,6 +348,9 @@ class SACConfig(_Checks):
             raise ValueError(
                 "sac.actor_delay_frames needs sac.loss=fast (per-group learning rates)"
             )
+        self.non_negative("latent_prior_weight")
+        if self.latent_prior_weight and self.loss != "fast":
+            raise ValueError("sac.latent_prior_weight needs sac.loss=fast (FastSACLoss)")
         self.fraction("gamma")
         self.sizes("actor_cells")
         self.sizes("critic_cells")
