@@ -287,6 +287,7 @@ IMITATION_RUNS = {
     "preset (control)": ROOT / "benchmarks" / "mujoco" / "humanoid_1m",
     "stochastic demonstrations": ROOT / "benchmarks" / "mujoco" / "humanoid_stochastic",
     "state noise 0.3": ROOT / "benchmarks" / "mujoco" / "humanoid_obs_noise",
+    "8 latent dimensions": ROOT / "benchmarks" / "mujoco" / "humanoid_latent8",
 }
 
 

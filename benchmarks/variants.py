@@ -88,13 +88,17 @@ HUMANOID_VARIANTS: dict[str, tuple[list[str], str]] = {
         [HUMANOID_CVAE, "collector.init_random_frames=0"],
         "no uniform random latent actions before the first update",
     ),
+    "preset_amd": (
+        [HUMANOID_CVAE],
+        "the control again, on the machine the prior variants ran on (AMD EPYC, no AVX-512)",
+    ),
     "prior0.05": (
         [HUMANOID_CVAE, "sac.latent_prior_weight=0.05"],
-        "the actor pulled towards the CVAE's prior, weight 0.05 of the mean |Q|",
+        "the actor pulled towards the CVAE's prior, weight 0.05 of the mean absolute Q",
     ),
     "prior0.2": (
         [HUMANOID_CVAE, "sac.latent_prior_weight=0.2"],
-        "the actor pulled towards the CVAE's prior, weight 0.2 of the mean |Q|",
+        "the actor pulled towards the CVAE's prior, weight 0.2 of the mean absolute Q",
     ),
 }
 
