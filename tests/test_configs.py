@@ -91,6 +91,8 @@ def test_bad_values_are_refused_with_the_option_named():
         OmegaConf.to_object(
             _compose("lapal_sac", ["sac.latent_prior_weight=0.1", "sac.loss=torchrl"])
         )
+    with pytest.raises(ValueError, match=r"sac\.latent_prior_weight is for algo=lapal"):
+        OmegaConf.to_object(_compose("lapal_sac", ["algo=gail", "sac.latent_prior_weight=0.1"]))
     with pytest.raises(ValueError, match=r"sac\.latent_prior_weight must be >= 0"):
         OmegaConf.to_object(_compose("lapal_sac", ["sac.latent_prior_weight=-1"]))
     with pytest.raises(ValueError, match=r"cvae\.path='c' is for algo=lapal"):

@@ -152,6 +152,48 @@ def test_latent_prior_pulls_the_policy_towards_the_prior_centre():
     assert pulled < 0.5 * free, (free, pulled)
 
 
+def test_latent_prior_in_task_aware_reads_the_latent_and_moves_only_the_actor():
+    from torchrl_lapal.trainers import make_sac_loss
+
+    latent_dim, weight = 2, 0.7
+    cvae = ActionCVAE(OBS, ACT, latent_dim=latent_dim, num_cells=(16,))
+    latent = Bounded(-1, 1, shape=(latent_dim,))
+
+    def build(w):
+        actor = make_sac_actor(OBS, latent, num_cells=(16,))
+        critic = make_sac_critic(OBS, ACT, num_cells=(16,))
+        kw = {"action_spec": latent, "consistency_weight": 0.0, "latent_prior_weight": w}
+        loss = make_sac_loss(actor, critic, cvae=cvae, mode="task_aware", **kw)
+        loss.make_value_estimator(gamma=0.9)
+        return loss
+
+    plain, pulled = build(0.0), build(weight)
+    pulled.load_state_dict(plain.state_dict())
+    batch = _batch()
+    # (observation, env action, reward, next observation, terminated; no expert pairs)
+    tensors = (*FastSACLoss.batch_tensors(plain, batch), None, None, None)
+    next_noise, noise = plain.draw_noise(tensors[0])
+    assert noise.shape[-1] == latent_dim
+    actor_loss, grads = [], []
+    for loss in (plain, pulled):
+        groups = loss.parameter_groups()
+        out = loss.functional_objective(
+            groups, loss.target_parameters(), tensors, next_noise, noise
+        )
+        actor_loss.append(out[0])
+        grads.append(torch.autograd.grad(out[0], [*groups["actor"], *groups["decoder"]]))
+    groups = plain.parameter_groups()
+    obs = tensors[0]
+    z, _ = plain.sample_action(groups["actor"], obs, noise)
+    q = plain._critic_ensemble(groups["critic"], obs, plain.decode(groups["decoder"], obs, z))
+    term = weight * q.min(0).values.abs().mean() * 0.5 * z.pow(2).sum(-1).mean()
+    torch.testing.assert_close(actor_loss[1], actor_loss[0] + term)  # on the latent z
+    n_actor = len(groups["actor"])
+    for a, b in zip(grads[0][n_actor:], grads[1][n_actor:]):
+        torch.testing.assert_close(a, b)  # the decoder's gradient: unchanged by the term
+    assert any(not torch.allclose(a, b) for a, b in zip(grads[0][:n_actor], grads[1][:n_actor]))
+
+
 def test_latent_prior_weight_is_checked():
     spec, actor, critic = _nets()
     for bad in (-1.0, float("inf"), float("nan")):

@@ -37,17 +37,19 @@ averaged over the batch, with :math:`\ell` the ``loss_function`` (``"smooth_l1"`
 by default, like ``SACLoss``) and :math:`d` the ``terminated`` flag.
 
 One option goes beyond ``SACLoss``: ``latent_prior_weight`` :math:`w > 0` (default 0,
-for a LAPAL latent policy) adds a pull towards the CVAE's prior
-:math:`p(\bar a) = \mathcal N(0, I)`, whose centre the decoder maps to the expert's
-mean behaviour, to the actor loss,
+for a LAPAL latent policy) adds a pull towards the centre of the CVAE's prior
+:math:`p(\bar a) = \mathcal N(0, I)`, where the decoder gives roughly the demonstrated
+action for the state (its behaviour-cloning guess), to the actor loss,
 
 .. math::
 
     L_\pi \mathrel{+}= w\,\overline{|Q|}\;\tfrac12 \lVert \tilde a \rVert^2,
 
 with :math:`\overline{|Q|}` the batch's mean :math:`|\min_i Q_{\theta_i}(s, \tilde a)|`
-(no gradient), as TD3+BC scales its behaviour-cloning term, so that one weight fits
-reward scales that differ by orders of magnitude.
+(no gradient) and :math:`\tilde a` the latent sample (not the decoded action), so that
+one weight fits reward scales that differ by orders of magnitude (TD3+BC divides its Q
+term by that mean instead; multiplying the prior term leaves the entropy term's scale
+as in SAC).
 
 Supported networks are the ones :func:`~torchrl_lapal.modules.sac.make_sac_actor`
 and :func:`~torchrl_lapal.modules.sac.make_sac_critic` build (and any TorchRL
@@ -97,10 +99,10 @@ def _ensemble_tail(
 class FastSACLoss(SACLoss):
     """:class:`~torchrl.objectives.SACLoss` computed as one functional program over a critic ensemble.
 
-    Takes exactly the arguments of ``SACLoss`` (see its documentation); the
-    options that change the algorithm beyond SAC v2 with TD(0) targets are
-    rejected with a ``ValueError``: a state-value network, ``reduction`` other than
-    ``"mean"``, ``skip_done_states`` and prioritized weights.
+    Takes the arguments of ``SACLoss`` (see its documentation) plus
+    ``latent_prior_weight``; the options that change the algorithm beyond SAC v2 with
+    TD(0) targets are rejected with a ``ValueError``: a state-value network,
+    ``reduction`` other than ``"mean"``, ``skip_done_states`` and prioritized weights.
 
     Args:
         actor_network (ProbabilisticActor): MLP + ``NormalParamExtractor`` actor with a
@@ -109,6 +111,8 @@ class FastSACLoss(SACLoss):
             (:func:`~torchrl_lapal.modules.sac.make_sac_critic`).
 
     Keyword Args:
+        latent_prior_weight (float, optional): weight :math:`w` of the actor's pull
+            towards the latent prior (module docstring). Defaults to ``0`` (SAC).
         **kwargs: the keyword arguments of ``SACLoss`` (``num_qvalue_nets``,
             ``loss_function``, ``alpha_init``, ``min_alpha``, ``max_alpha``,
             ``action_spec``, ``fixed_alpha``, ``target_entropy``, ...).

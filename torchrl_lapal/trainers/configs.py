@@ -446,6 +446,10 @@ class LapalSACConfig(_Checks):
             raise ValueError("mode=task_aware needs sac.loss=fast (TaskAwareSACLoss)")
         if self.algo == "gail" and self.cvae.path:
             raise ValueError(f"cvae.path={self.cvae.path!r} is for algo=lapal; GAIL has no CVAE")
+        if self.algo == "gail" and self.sac.latent_prior_weight:
+            raise ValueError(
+                "sac.latent_prior_weight is for algo=lapal (a latent policy); GAIL has no CVAE prior"
+            )
         check_ray_device(self.collector, self.device)
 
 
