@@ -15,6 +15,7 @@ from torchrl_lapal.trainers import (
     make_expert_policy,
 )
 from torchrl_lapal.trainers.builder import ALGORITHMS
+from torchrl_lapal.trainers.configs import FAST_SAC_ONLY, SACConfig
 
 N, LATENT = 3, 2
 
@@ -198,11 +199,17 @@ def test_a_run_resumed_inside_the_actor_delay_releases_the_policy_at_its_frame(d
     assert again.sac_step.optimizer.param_groups[0]["lr"] == 1e-5
 
 
-def test_actor_delay_is_refused_without_per_group_rates(demos):
-    with pytest.raises(ValueError, match="actor_delay_frames needs sac_loss='fast'"):
-        _build("lapal", "task_agnostic", demos, actor_delay_frames=10, sac_loss="torchrl")
-    with pytest.raises(ValueError, match="actor_lr needs sac_loss='fast'"):
-        _build("lapal", "task_agnostic", demos, actor_lr=1e-5, sac_loss="torchrl")
+FAST_ONLY_VALUES = {"actor_lr": 1e-5, "actor_delay_frames": 10, "latent_prior_weight": 0.1}
+
+
+@pytest.mark.parametrize("name", sorted(FAST_SAC_ONLY))
+def test_fast_only_options_are_refused_with_torchrls_sac_loss(demos, name):
+    value = {name: FAST_ONLY_VALUES[name]}
+    with pytest.raises(ValueError, match=f"{name} needs sac_loss='fast' \\({FAST_SAC_ONLY[name]}"):
+        _build("lapal", "task_agnostic", demos, sac_loss="torchrl", **value)
+    with pytest.raises(ValueError, match=f"sac.{name} needs sac.loss=fast"):
+        SACConfig(loss="torchrl", **value)
+    _build("lapal", "task_agnostic", demos, **value)  # the fast loss takes it
 
 
 @pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
@@ -214,8 +221,6 @@ def test_latent_prior_weight_reaches_the_sac_loss(demos, mode):
 def test_latent_prior_weight_is_refused_where_there_is_no_latent_policy(demos):
     with pytest.raises(ValueError, match="gail has no latent space"):
         _build("gail", "task_agnostic", demos, latent_prior_weight=0.1)
-    with pytest.raises(ValueError, match="latent_prior_weight needs sac_loss='fast'"):
-        _build("lapal", "task_agnostic", demos, latent_prior_weight=0.1, sac_loss="torchrl")
 
 
 @pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])

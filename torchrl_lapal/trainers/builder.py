@@ -31,6 +31,7 @@ from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.objectives.sac import FastSACLoss
 from torchrl_lapal.objectives.task_aware import TaskAwareSACLoss
 from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater, ImitationStep
+from torchrl_lapal.trainers.configs import refuse_fast_only
 from torchrl_lapal.trainers.cvae import cvae_fit, train_cvae
 from torchrl_lapal.trainers.sac import SACUpdater
 
@@ -596,17 +597,17 @@ def build_imitation(
         raise ValueError(f"sac_loss must be 'fast' or 'torchrl', got {sac_loss!r}")
     if cvae_path is not None and not algorithm.uses_cvae:
         raise ValueError(f"cvae_path is for LAPAL; {algorithm.label} has no CVAE")
-    if actor_lr is not None and sac_loss != "fast":
-        raise ValueError("actor_lr needs sac_loss='fast' (per-group learning rates)")
-    if actor_delay_frames and sac_loss != "fast":
-        raise ValueError("actor_delay_frames needs sac_loss='fast' (per-group learning rates)")
     if latent_prior_weight and not algorithm.uses_cvae:
         raise ValueError(
             f"latent_prior_weight pulls a latent policy towards the CVAE's prior; "
             f"{algorithm.label} has no latent space"
         )
-    if latent_prior_weight and sac_loss != "fast":
-        raise ValueError("latent_prior_weight needs sac_loss='fast' (FastSACLoss)")
+    fast_only = dict(
+        actor_lr=actor_lr,
+        actor_delay_frames=actor_delay_frames,
+        latent_prior_weight=latent_prior_weight,
+    )
+    refuse_fast_only(sac_loss, fast_only)
     if algorithm.trains_cvae and sac_loss != "fast":
         raise ValueError("task-aware LAPAL needs sac_loss='fast' (TaskAwareSACLoss)")
     if compile not in (True, False, "auto"):

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "FAST_SAC_ONLY",
     "FLAT_NAMES",
     "HOW_IT_COMPUTES",
     "CVAEConfig",
@@ -68,6 +69,29 @@ __all__ = [
     "save_run_config",
     "to_dict",
 ]
+
+
+#: The SAC options that only ``FastSACLoss`` (``sac.loss=fast``) implements, with the reason
+#: torchrl's ``SACLoss`` cannot take them. :func:`refuse_fast_only` checks them for the
+#: config and for :func:`~torchrl_lapal.build_imitation` alike.
+FAST_SAC_ONLY = {
+    "actor_lr": "per-group learning rates",
+    "actor_delay_frames": "per-group learning rates",
+    "latent_prior_weight": "FastSACLoss",
+}
+
+
+def refuse_fast_only(
+    loss: str, values: dict[str, Any], prefix: str = "", needs: str = "sac_loss='fast'"
+) -> None:
+    """Raises ``ValueError`` for a :data:`FAST_SAC_ONLY` option set (not ``None`` or 0) while
+    ``loss`` is not ``"fast"``. ``values`` holds every one of them (``KeyError`` otherwise);
+    ``prefix`` and ``needs`` spell the names in the message."""
+    if loss == "fast":
+        return
+    for name, why in FAST_SAC_ONLY.items():
+        if values[name] not in (None, 0):
+            raise ValueError(f"{prefix}{name} needs {needs} ({why})")
 
 
 def option(default: Any, help: str) -> Any:
@@ -341,16 +365,9 @@ class SACConfig(_Checks):
         self.choice("loss", ("fast", "torchrl"))
         self.positive("lr", "alpha_init", "tau", "batch_size", "buffer_size", "utd")
         self.positive("actor_lr", allow_none=True)
-        if self.actor_lr is not None and self.loss != "fast":
-            raise ValueError("sac.actor_lr needs sac.loss=fast (per-group learning rates)")
-        self.non_negative("actor_delay_frames")
-        if self.actor_delay_frames and self.loss != "fast":
-            raise ValueError(
-                "sac.actor_delay_frames needs sac.loss=fast (per-group learning rates)"
-            )
-        self.non_negative("latent_prior_weight")
-        if self.latent_prior_weight and self.loss != "fast":
-            raise ValueError("sac.latent_prior_weight needs sac.loss=fast (FastSACLoss)")
+        self.non_negative("actor_delay_frames", "latent_prior_weight")
+        values = {name: getattr(self, name) for name in FAST_SAC_ONLY}
+        refuse_fast_only(self.loss, values, prefix="sac.", needs="sac.loss=fast")
         self.fraction("gamma")
         self.sizes("actor_cells")
         self.sizes("critic_cells")
