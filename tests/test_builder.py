@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from torchrl_lapal import ActionCVAE, FastSACLoss, TaskAwareSACLoss
-from torchrl_lapal.data import collect_demonstrations, save_cvae
+from torchrl_lapal.data import collect_demonstrations, load_cvae_with_metadata, save_cvae
 from torchrl_lapal.envs import ArmReachEnv
 from torchrl_lapal.trainers import (
     build_imitation,
@@ -120,6 +120,9 @@ def test_a_saved_cvae_is_used_as_is_and_a_mismatched_one_refused(demos, tmp_path
     ):
         _build("lapal", "task_agnostic", demos, cvae_path=tmp_path / "other")
     save_cvae(first.cvae, tmp_path / "tagged", metadata={"env": "ArmReach-4"})
+    loaded, info = load_cvae_with_metadata(tmp_path / "tagged")
+    assert info["env"] == "ArmReach-4" and info["latent_dim"] == LATENT
+    assert all(torch.equal(a, b) for a, b in zip(loaded.parameters(), first.cvae.parameters()))
     with pytest.raises(ValueError, match=r"env ArmReach-4 \(this run: ArmReach-3\)"):
         _build(
             "lapal", "task_agnostic", demos, cvae_path=tmp_path / "tagged", env_name="ArmReach-3"

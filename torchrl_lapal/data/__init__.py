@@ -21,6 +21,7 @@ from torchrl_lapal.data.finite import MAX_ABS, NonFiniteError, check_finite, fin
 from torchrl_lapal.data.memmap import UnsafeFolderError, load_tensor_folder
 from torchrl_lapal.data.policies import (
     load_cvae,
+    load_cvae_with_metadata,
     load_policy,
     policy_metadata,
     save_cvae,
@@ -48,6 +49,7 @@ __all__ = [
     "find_non_finite",
     "load_checkpoint",
     "load_cvae",
+    "load_cvae_with_metadata",
     "load_demonstrations",
     "load_or_collect_demonstrations",
     "load_policy",

@@ -131,6 +131,12 @@ def save_cvae(cvae: ActionCVAE, path: str | Path, *, metadata: dict | None = Non
 
 def load_cvae(path: str | Path) -> ActionCVAE:
     """Rebuilds a CVAE saved by :func:`save_cvae` (``torch.load(weights_only=True)``), in eval mode."""
+    return load_cvae_with_metadata(path)[0]
+
+
+def load_cvae_with_metadata(path: str | Path) -> tuple[ActionCVAE, dict]:
+    """:func:`load_cvae`, and the ``<path>.json`` it was rebuilt from (architecture and the
+    metadata given to :func:`save_cvae`), read once."""
     path = Path(path)
     meta_file, weights = path.with_suffix(".json"), path.with_suffix(".pt")
     for f in (meta_file, weights):
@@ -151,4 +157,4 @@ def load_cvae(path: str | Path) -> ActionCVAE:
         latent_bound=info["latent_bound"],
     )
     cvae.load_state_dict(load_checkpoint(weights, what="CVAE weights"))
-    return cvae.eval()
+    return cvae.eval(), info

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -19,7 +18,11 @@ from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import SACLoss
 
 from torchrl_lapal.data.demonstrations import TRANSITION_KEYS
-from torchrl_lapal.data.policies import load_cvae, load_policy, policy_metadata
+from torchrl_lapal.data.policies import (
+    load_cvae_with_metadata,
+    load_policy,
+    policy_metadata,
+)
 from torchrl_lapal.data.sampling import UniformStorageSampler
 from torchrl_lapal.envs.arm_reach import ArmReachEnv, ArmReachExpert
 from torchrl_lapal.envs.factory import is_arm_reach
@@ -465,7 +468,7 @@ def pretrained_cvae_state(path: str | Path, like: ActionCVAE, *, env: str | None
         raise ValueError(
             f"cvae.path {path} is a folder: pass the CVAE's stem, for example {path / 'cvae'}"
         )
-    saved = load_cvae(path)
+    saved, info = load_cvae_with_metadata(path)
     wanted = {
         "observation_dim": like.observation_dim,
         "action_dim": like.action_dim,
@@ -483,7 +486,7 @@ def pretrained_cvae_state(path: str | Path, like: ActionCVAE, *, env: str | None
         ours, theirs = getattr(like, name), getattr(saved, name)
         if ours.shape == theirs.shape and not torch.allclose(ours, theirs.to(ours)):
             wrong.append(f"{name} {theirs.tolist()} (this run: {ours.tolist()})")
-    saved_env = json.loads(path.with_suffix(".json").read_text()).get("env")
+    saved_env = info.get("env")
     if env is not None and saved_env is not None and saved_env != env:
         wrong.append(f"env {saved_env} (this run: {env})")
     if wrong:
