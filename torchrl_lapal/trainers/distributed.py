@@ -34,7 +34,7 @@ from torchrl.envs import EnvBase, Transform, TransformedEnv
 
 from torchrl_lapal.envs.factory import make_base_env
 from torchrl_lapal.modules.cvae import ActionCVAE
-from torchrl_lapal.trainers.loop import whole_batches
+from torchrl_lapal.trainers.loop import collection_budget
 
 __all__ = [
     "LOCAL_RAY_ENV",
@@ -275,11 +275,11 @@ def make_ray_collector(
 ) -> RayCollection | None:
     """TorchRL's ``RayCollector`` (one remote collector per factory) for the frames left.
 
-    The budget rules are :func:`~torchrl_lapal.trainers.make_collector`'s: frames are
-    counted in whole batches of ``frames_per_batch`` (each worker returns whole batches),
-    a fresh run starts with ``init_random_frames`` random actions shared among the
-    workers (rounded up to whole batches of each worker), a resumed one acts with its
-    policy at once. Collection is asynchronous (a
+    The budget rules are :func:`~torchrl_lapal.trainers.make_collector`'s
+    (:func:`~torchrl_lapal.trainers.loop.collection_budget`): frames are counted in whole
+    batches of ``frames_per_batch`` (each worker returns whole batches), a fresh run starts
+    with ``init_random_frames`` random actions shared among the workers (rounded up to
+    whole batches of each worker), a resumed one acts with its policy at once. Collection is asynchronous (a
     batch is yielded as soon as one worker has it, the others keep stepping) and each
     worker receives the policy's weights after the learner has used its batch. The
     initial weights are pushed here, before the first batch. ``decoder_of``: the
@@ -287,7 +287,10 @@ def make_ray_collector(
     ``options.decoder_sync_every`` batches. Returns the collector in a
     :class:`RayCollection`, or ``None`` when no frames are left.
     """
-    if frames >= total_frames:
+    budget = collection_budget(
+        frames, total_frames, frames_per_batch, init_random_frames, resumed, options.workers
+    )
+    if budget is None:
         return None
     ray = _import_ray()
     if len(factories) != options.workers:
@@ -295,10 +298,7 @@ def make_ray_collector(
     from torchrl.collectors import Collector
 
     # TorchRL gives each worker ``init_random_frames // workers``: whole batches of each.
-    per_worker = (
-        0 if resumed else whole_batches(-(-init_random_frames // options.workers), frames_per_batch)
-    )
-    random_frames = per_worker * options.workers
+    frames_left, random_frames = budget
     since = time.time()  # worker logs older than this belong to someone else
     owns_runtime = start_ray(options)
     try:
@@ -307,7 +307,7 @@ def make_ray_collector(
             factories,
             policy,
             frames_per_batch,
-            whole_batches(total_frames - frames, frames_per_batch),
+            frames_left,
             random_frames,
             options,
         )

@@ -29,6 +29,37 @@ def whole_batches(frames: int, frames_per_batch: int) -> int:
     return -(-frames // frames_per_batch) * frames_per_batch
 
 
+def collection_budget(
+    frames: int,
+    total_frames: int,
+    frames_per_batch: int,
+    init_random_frames: int,
+    resumed: bool,
+    workers: int = 1,
+) -> tuple[int, int] | None:
+    """The frames a collector still has to gather and how many of them are random, or
+    ``None`` when ``frames`` already reached ``total_frames``.
+
+    Both are whole batches. A fresh run starts with ``init_random_frames`` random actions,
+    shared among ``workers`` (each worker's share rounded up to its whole batches, as each
+    of TorchRL's remote collectors counts its own); a resumed run acts with its policy at
+    once.
+
+    Examples:
+        >>> collection_budget(0, 100, 64, 10, resumed=False)
+        (128, 64)
+        >>> collection_budget(0, 1000, 64, 100, resumed=False, workers=2)
+        (1024, 128)
+        >>> collection_budget(500, 1000, 64, 100, resumed=True), collection_budget(1000, 1000, 64, 0, True)
+        ((512, 0), None)
+    """
+    if frames >= total_frames:
+        return None
+    share = -(-init_random_frames // workers)
+    random_frames = 0 if resumed else whole_batches(share, frames_per_batch) * workers
+    return whole_batches(total_frames - frames, frames_per_batch), random_frames
+
+
 def make_collector(
     env: EnvBase,
     policy,
@@ -44,7 +75,8 @@ def make_collector(
 
     A fresh run starts with ``init_random_frames`` uniform random actions; a resumed
     run acts with its restored policy from the first frame. Both counts are rounded up
-    to whole batches here, as the collector would do (with a warning) itself.
+    to whole batches here (:func:`collection_budget`), as the collector would do (with a
+    warning) itself.
 
     Examples:
         >>> from torchrl_lapal.envs import ArmReachEnv
@@ -54,14 +86,15 @@ def make_collector(
         >>> c.total_frames, c.init_random_frames
         (128, 64)
     """
-    if frames >= total_frames:
+    budget = collection_budget(frames, total_frames, frames_per_batch, init_random_frames, resumed)
+    if budget is None:
         return None
     return Collector(
         env,
         policy,
         frames_per_batch=frames_per_batch,
-        total_frames=whole_batches(total_frames - frames, frames_per_batch),
-        init_random_frames=0 if resumed else whole_batches(init_random_frames, frames_per_batch),
+        total_frames=budget[0],
+        init_random_frames=budget[1],
         device=device,
         # The actors here need no InitTracker (no recurrent state): keep the env as given.
         auto_register_policy_transforms=False,
