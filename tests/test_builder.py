@@ -15,7 +15,7 @@ from torchrl_lapal.trainers import (
     make_expert_policy,
 )
 from torchrl_lapal.trainers.builder import ALGORITHMS
-from torchrl_lapal.trainers.configs import FAST_SAC_ONLY, SACConfig
+from torchrl_lapal.trainers.configs import FAST_SAC_ONLY, SACConfig, refuse_fast_only
 
 N, LATENT = 3, 2
 
@@ -208,11 +208,21 @@ FAST_ONLY_VALUES = {"actor_lr": 1e-5, "actor_delay_frames": 10, "latent_prior_we
 @pytest.mark.parametrize("name", sorted(FAST_SAC_ONLY))
 def test_fast_only_options_are_refused_with_torchrls_sac_loss(demos, name):
     value = {name: FAST_ONLY_VALUES[name]}
-    with pytest.raises(ValueError, match=f"{name} needs sac_loss='fast' \\({FAST_SAC_ONLY[name]}"):
+    why = FAST_SAC_ONLY[name][1]
+    with pytest.raises(ValueError, match=f"{name} needs sac_loss='fast' \\({why}"):
         _build("lapal", "task_agnostic", demos, sac_loss="torchrl", **value)
     with pytest.raises(ValueError, match=f"sac.{name} needs sac.loss=fast"):
         SACConfig(loss="torchrl", **value)
     _build("lapal", "task_agnostic", demos, **value)  # the fast loss takes it
+
+
+def test_only_an_unused_fast_only_option_passes_with_torchrls_sac_loss():
+    unused = {name: default for name, (default, _) in FAST_SAC_ONLY.items()}
+    refuse_fast_only("torchrl", unused)
+    with pytest.raises(ValueError, match="actor_lr needs"):  # 0.0 is a rate, not "unset"
+        refuse_fast_only("torchrl", {**unused, "actor_lr": 0.0})
+    with pytest.raises(KeyError):
+        refuse_fast_only("torchrl", {"actor_lr": None})
 
 
 @pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])

@@ -71,26 +71,26 @@ __all__ = [
 ]
 
 
-#: The SAC options that only ``FastSACLoss`` (``sac.loss=fast``) implements, with the reason
-#: torchrl's ``SACLoss`` cannot take them. :func:`refuse_fast_only` checks them for the
-#: config and for :func:`~torchrl_lapal.build_imitation` alike.
-FAST_SAC_ONLY = {
-    "actor_lr": "per-group learning rates",
-    "actor_delay_frames": "per-group learning rates",
-    "latent_prior_weight": "FastSACLoss",
+#: The SAC options that only ``FastSACLoss`` (``sac.loss=fast``) implements: their value
+#: when unused and the reason torchrl's ``SACLoss`` cannot take them. :func:`refuse_fast_only`
+#: checks them for the config and for :func:`~torchrl_lapal.build_imitation` alike.
+FAST_SAC_ONLY: dict[str, tuple[Any, str]] = {
+    "actor_lr": (None, "per-group learning rates"),
+    "actor_delay_frames": (0, "per-group learning rates"),
+    "latent_prior_weight": (0.0, "FastSACLoss"),
 }
 
 
 def refuse_fast_only(
     loss: str, values: dict[str, Any], prefix: str = "", needs: str = "sac_loss='fast'"
 ) -> None:
-    """Raises ``ValueError`` for a :data:`FAST_SAC_ONLY` option set (not ``None`` or 0) while
-    ``loss`` is not ``"fast"``. ``values`` holds every one of them (``KeyError`` otherwise);
-    ``prefix`` and ``needs`` spell the names in the message."""
+    """Raises ``ValueError`` for a :data:`FAST_SAC_ONLY` option set (other than its unused
+    value) while ``loss`` is not ``"fast"``. ``values`` holds every one of them
+    (``KeyError`` otherwise); ``prefix`` and ``needs`` spell the names in the message."""
     if loss == "fast":
         return
-    for name, why in FAST_SAC_ONLY.items():
-        if values[name] not in (None, 0):
+    for name, (unused, why) in FAST_SAC_ONLY.items():
+        if values[name] != unused:
             raise ValueError(f"{prefix}{name} needs {needs} ({why})")
 
 

@@ -279,9 +279,10 @@ def make_ray_collector(
     (:func:`~torchrl_lapal.trainers.loop.collection_budget`): frames are counted in whole
     batches of ``frames_per_batch`` (each worker returns whole batches), a fresh run starts
     with ``init_random_frames`` random actions shared among the workers (rounded up to
-    whole batches of each worker), a resumed one acts with its policy at once. Collection is asynchronous (a
-    batch is yielded as soon as one worker has it, the others keep stepping) and each
-    worker receives the policy's weights after the learner has used its batch. The
+    whole batches of each worker), a resumed one acts with its policy at once. Collection
+    is asynchronous (a batch is yielded as soon as one worker has it, the others keep
+    stepping) and each worker receives the policy's weights after the learner has used
+    its batch. The
     initial weights are pushed here, before the first batch. ``decoder_of``: the
     learner's CVAE whose decoder trains (task-aware LAPAL), pushed to the workers every
     ``options.decoder_sync_every`` batches. Returns the collector in a
