@@ -4,7 +4,7 @@ Usage::
 
     python benchmarks/humanoid_cvae.py run --variants control stochastic beta1e-5 latent8 obs_noise0.1
     python benchmarks/humanoid_cvae.py report
-    python benchmarks/humanoid_cvae.py curves   # the 1M-frame imitation runs, per CVAE setting
+    python benchmarks/humanoid_cvae.py curves   # the 1M-frame imitation runs, per setting
 
 On Humanoid-v5 the CVAE of the imitation preset (latent 4, KL weight 1e-4, deterministic
 expert demonstrations) decodes nearly the same action whatever the latent: uniform random
@@ -288,6 +288,7 @@ IMITATION_RUNS = {
     "stochastic demonstrations": ROOT / "benchmarks" / "mujoco" / "humanoid_stochastic",
     "state noise 0.3": ROOT / "benchmarks" / "mujoco" / "humanoid_obs_noise",
     "8 latent dimensions": ROOT / "benchmarks" / "mujoco" / "humanoid_latent8",
+    "pull to the prior 0.05": ROOT / "benchmarks" / "mujoco" / "humanoid_prior",
 }
 
 
@@ -327,7 +328,7 @@ def plot_curves(curves: dict[tuple[str, int], list], path: Path) -> None:
             label=f"{label}, seed {seed}",
         )
     ax.axhline(1.0, color="k", ls="--", lw=0.8, label="expert")
-    ax.set_title("Humanoid-v5, task-agnostic LAPAL, per CVAE setting")
+    ax.set_title("Humanoid-v5, task-agnostic LAPAL at 1M frames, per setting")
     ax.set_xlabel("env frames")
     ax.xaxis.set_major_formatter(lambda x, _: f"{x / 1000:.0f}k")
     ax.set_ylabel("normalized return")
@@ -350,7 +351,7 @@ def main(argv=None) -> None:
     run.add_argument("--threads", type=int, default=1)
     rep = sub.add_parser("report", help="table.md over the finished variants")
     rep.add_argument("--reference", type=Path, default=None)
-    sub.add_parser("curves", help="imitation.png: the 1M-frame LAPAL runs per CVAE setting")
+    sub.add_parser("curves", help="imitation.png: the 1M-frame LAPAL runs per setting")
     args = parser.parse_args(argv)
     if args.command == "run":
         for name in args.variants:
