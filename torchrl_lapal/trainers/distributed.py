@@ -282,10 +282,9 @@ def make_ray_collector(
     whole batches of each worker), a resumed one acts with its policy at once. Collection
     is asynchronous (a batch is yielded as soon as one worker has it, the others keep
     stepping) and each worker receives the policy's weights after the learner has used
-    its batch. The
-    initial weights are pushed here, before the first batch. ``decoder_of``: the
-    learner's CVAE whose decoder trains (task-aware LAPAL), pushed to the workers every
-    ``options.decoder_sync_every`` batches. Returns the collector in a
+    its batch. The initial weights are pushed here, before the first batch.
+    ``decoder_of``: the learner's CVAE whose decoder trains (task-aware LAPAL), pushed to
+    the workers every ``options.decoder_sync_every`` batches. Returns the collector in a
     :class:`RayCollection`, or ``None`` when no frames are left.
     """
     budget = collection_budget(
@@ -298,8 +297,7 @@ def make_ray_collector(
         raise ValueError(f"expected {options.workers} env factories, got {len(factories)}")
     from torchrl.collectors import Collector
 
-    # TorchRL gives each worker ``init_random_frames // workers``: whole batches of each.
-    frames_left, random_frames = budget
+    frames_left, random_frames = budget  # random frames: whole batches of each worker
     since = time.time()  # worker logs older than this belong to someone else
     owns_runtime = start_ray(options)
     try:

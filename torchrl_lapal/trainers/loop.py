@@ -89,12 +89,13 @@ def make_collector(
     budget = collection_budget(frames, total_frames, frames_per_batch, init_random_frames, resumed)
     if budget is None:
         return None
+    frames_left, random_frames = budget
     return Collector(
         env,
         policy,
         frames_per_batch=frames_per_batch,
-        total_frames=budget[0],
-        init_random_frames=budget[1],
+        total_frames=frames_left,
+        init_random_frames=random_frames,
         device=device,
         # The actors here need no InitTracker (no recurrent state): keep the env as given.
         auto_register_policy_transforms=False,
