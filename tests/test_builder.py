@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import inspect
+
 import pytest
 import torch
 
@@ -223,6 +225,15 @@ def test_only_an_unused_fast_only_option_passes_with_torchrls_sac_loss():
         refuse_fast_only("torchrl", {**unused, "actor_lr": 0.0})
     with pytest.raises(KeyError):
         refuse_fast_only("torchrl", {"actor_lr": None})
+
+
+@pytest.mark.parametrize("name", sorted(FAST_SAC_ONLY))
+def test_a_fast_only_options_unused_value_is_its_default_everywhere(name):
+    # A default that drifted from the table would make the default config refuse
+    # sac.loss=torchrl, or let a set value through unnoticed.
+    unused = FAST_SAC_ONLY[name][0]
+    assert getattr(SACConfig(), name) == unused
+    assert inspect.signature(build_imitation).parameters[name].default == unused
 
 
 @pytest.mark.parametrize("mode", ["task_agnostic", "task_aware"])
