@@ -25,6 +25,11 @@ the budget yet are left out of that column (its ``n`` says how many seeds count)
 ``report --include <folder>`` adds another folder's curves (same env) to the table and
 figure, and ``--up-to <frames>`` leaves out later evaluations, so runs made elsewhere
 are compared at equal frames.
+``compare --out <folder> --against <other>`` writes ``<out>/compare.md``: per evaluation,
+each seed's normalized return here beside the same seed's in the other folder (one
+algorithm each, or ``--algo``), with this folder's discriminator accuracy on agent /
+expert batches where its runs' training logs are present, and each seed's mean over the
+evaluations after frame 0 that both cover.
 Extra ``group.key=value`` arguments after ``run``'s options go to ``examples/lapal_sac.py``
 (Hydra overrides, e.g. ``discriminator.gradient_penalty=10``).
 """
@@ -34,6 +39,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shlex
 import statistics
 import subprocess
 import sys
@@ -346,17 +352,115 @@ def cmd_report(args) -> None:
     plot(args.out / "curves.png", curves, envs, algos)
 
 
+def frames_label(frames: int) -> str:
+    """``50000`` -> ``50k``, ``1000000`` -> ``1M``, ``781312`` -> ``781k``.
+
+    >>> [frames_label(f) for f in (0, 150, 50048, 781312, 1000000)]
+    ['0', '150', '50k', '781k', '1M']
+    """
+    if frames >= 1_000_000 and frames % 1_000_000 < 1000:
+        return f"{frames // 1_000_000}M"
+    return f"{round(frames / 1000)}k" if frames >= 1000 else str(frames)
+
+
+def _one_algo(curves: list[dict], algo: str | None, folder: Path) -> dict[str, dict[int, float]]:
+    """Per seed: frames -> normalized return, of ``algo`` (the folder's only one by default)."""
+    algos = sorted({c["algo"] for c in curves})
+    if algo is None:
+        if len(algos) != 1:
+            raise SystemExit(f"{folder} holds {algos}: pick one with --algo")
+        algo = algos[0]
+    seeds: dict[str, dict[int, float]] = {}
+    for c in curves:
+        if c["algo"] == algo:
+            seeds.setdefault(c["seed"], {})[int(c["env_frames"])] = float(c["normalized_return"])
+    if not seeds:
+        raise SystemExit(f"{folder} has no {algo} runs (it holds {algos})")
+    return seeds
+
+
+def _scalars(run: Path, name: str) -> dict[int, float]:
+    """A run's logged discriminator scalar (``logs/scalars/discriminator/<name>.csv``) by step."""
+    path = run / "logs" / "scalars" / "discriminator" / f"{name}.csv"
+    if not path.is_file():
+        return {}
+    with open(path) as f:
+        return {int(float(step)): float(v) for step, v in csv.reader(f)}
+
+
+def cmd_compare(args) -> None:
+    if (args.out / "runs").is_dir():
+        write_tidy(args.out)
+    here = read_csv(args.out / "curves.csv")
+    mine = _one_algo(here, args.algo, args.out)
+    theirs = _one_algo(read_csv(args.against / "curves.csv"), args.algo, args.against)
+    seeds = sorted(set(mine) & set(theirs), key=int)
+    if not seeds:
+        raise SystemExit(f"no seed is in both {args.out} ({sorted(mine)}) and {args.against}")
+    name_here, name_there = args.names
+    env = here[0]["env"]
+    accuracy = {}  # this folder's discriminator accuracy at evaluation frames, where logged
+    for seed in seeds:
+        runs = sorted((args.out / "runs").glob(f"{env}__*__{seed}"))
+        runs = [r for r in runs if r.is_dir()]
+        if len(runs) == 1:
+            agent, expert = _scalars(runs[0], "accuracy_agent"), _scalars(runs[0], "accuracy_expert")
+            if agent:
+                accuracy[seed] = (agent, expert)
+    header = ["frames"]
+    for seed in seeds:
+        header += [f"seed {seed}, {name_here}", f"seed {seed}, {name_there}"]
+    header += [f"D accuracy agent / expert, {name_here}, seed {seed}" for seed in accuracy]
+    lines = [
+        f"Normalized return (expert = 1, random = 0) per evaluation, {env}: `{args.out}` "
+        f"({name_here}) against `{args.against}` ({name_there}), the same seeds.",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
+    every = sorted({f for s in seeds for f in (*mine[s], *theirs[s])})
+    for frames in every:
+        cells = [frames_label(frames)]
+        for seed in seeds:
+            for curve in (mine[seed], theirs[seed]):
+                cells.append(f"{curve[frames]:.3f}" if frames in curve else "")
+        for agent, expert in accuracy.values():
+            cells.append(f"{agent[frames]:.3f} / {expert[frames]:.3f}" if frames in agent else "")
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Mean over the evaluations after frame 0 up to the earlier of the two last ones:"]
+    for seed in seeds:
+        last = min(max(mine[seed]), max(theirs[seed]))
+        a = [v for f, v in mine[seed].items() if 0 < f <= last]
+        b = [v for f, v in theirs[seed].items() if 0 < f <= last]
+        if a and b:
+            lines.append(
+                f"- seed {seed}, to {frames_label(last)}: {name_here} {statistics.mean(a):.3f} "
+                f"({len(a)} evaluations), {name_there} {statistics.mean(b):.3f} ({len(b)})"
+            )
+    lines += ["", f"Command: `python benchmarks/imitation.py {shlex.join(sys.argv[1:])}`", ""]
+    (args.out / "compare.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
 def seed_segments(by_frames: dict[int, list[float]]) -> tuple[int, list[int], list[int]]:
     """``(n, full, fewer)``: the most seeds at any evaluation, the frames up to the last
     evaluation that has them all, and the frames after it (where some seeds have stopped).
 
+    Between two evaluations that have every seed, one that only some seeds have (a run
+    stopped by its wall-time budget evaluates off the grid, and keeps that point when
+    resumed) is left out of ``full``: a mean over fewer seeds there would draw a spike.
+
     >>> seed_segments({10: [0.1, 0.2], 20: [0.3, 0.4], 30: [0.5]})
     (2, [10, 20], [30])
+    >>> seed_segments({10: [0.1, 0.2], 15: [0.9], 20: [0.3, 0.4]})
+    (2, [10, 20], [])
     """
     xs = sorted(by_frames)
     n = max(len(v) for v in by_frames.values())
-    last_full = max(i for i, x in enumerate(xs) if len(by_frames[x]) == n)
-    return n, xs[: last_full + 1], xs[last_full + 1 :]
+    complete = [x for x in xs if len(by_frames[x]) == n]
+    first, last = complete[0], complete[-1]
+    full = [x for x in xs if x < first or (x <= last and len(by_frames[x]) == n)]
+    return n, full, [x for x in xs if x > last]
 
 
 def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> None:
@@ -368,9 +472,12 @@ def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> N
     fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=110)
     for algo in algos:
         by_frames: dict[int, list[float]] = {}
+        by_seed: dict[str, dict[int, float]] = {}
         for c in curves:
             if c["algo"] == algo:
-                by_frames.setdefault(int(c["env_frames"]), []).append(float(c["normalized_return"]))
+                frames, value = int(c["env_frames"]), float(c["normalized_return"])
+                by_frames.setdefault(frames, []).append(value)
+                by_seed.setdefault(str(c.get("seed", "")), {})[frames] = value
         if not by_frames:
             continue
         n, full, fewer = seed_segments(by_frames)
@@ -381,15 +488,14 @@ def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> N
         ax.fill_between(
             full, [a - b for a, b in zip(m, s)], [a + b for a, b in zip(m, s)], alpha=0.2
         )
-        if fewer:  # where some seeds have stopped: the mean of those left, dotted
-            xs = full[-1:] + fewer
-            ax.plot(
-                xs,
-                [statistics.mean(by_frames[x]) for x in xs],
-                ":",
-                color=line.get_color(),
-                label=f"{algo} (fewer seeds: n={min(len(by_frames[x]) for x in fewer)})",
-            )
+        # Where some seeds have stopped: each remaining seed's own curve, dotted, from the
+        # last evaluation every seed has (a mean over a changing set of seeds would jump).
+        label = f"{algo} (fewer seeds: n={min(len(by_frames[x]) for x in fewer)})" if fewer else None
+        for points in by_seed.values():
+            tail = sorted(x for x in points if x >= full[-1])
+            if len(tail) > 1:
+                ax.plot(tail, [points[x] for x in tail], ":", color=line.get_color(), label=label)
+                label = None
     ax.axhline(1.0, color="k", ls="--", lw=0.8, label="expert")
     ax.set_title(", ".join(envs))
     ax.set_xlabel("env frames")
@@ -433,12 +539,20 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--up-to", type=int, default=None, help="leave out evaluations after this many frames"
     )
+    c = sub.add_parser("compare", help="per-evaluation table of <out> against another folder")
+    c.add_argument("--out", type=Path, required=True)
+    c.add_argument("--against", type=Path, required=True, help="the other benchmark folder")
+    c.add_argument("--algo", default=None, help="the algorithm to compare (default: the only one)")
+    c.add_argument(
+        "--names", nargs=2, default=["here", "there"], metavar=("OUT", "AGAINST"),
+        help="column names of the two folders",
+    )
     return p
 
 
 def main(argv=None) -> None:
     args = parser().parse_args(argv)
-    (cmd_run if args.command == "run" else cmd_report)(args)
+    {"run": cmd_run, "report": cmd_report, "compare": cmd_compare}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -107,6 +107,7 @@ def build_options(cfg: LapalSACConfig) -> dict:
         "disc_lr_decay_frames": cfg.collector.total_frames if disc.lr_decay else None,
         "reward_form": disc.reward_form,
         "gradient_penalty": disc.gradient_penalty,
+        "gradient_penalty_space": disc.gradient_penalty_space,
         "spectral_norm": disc.spectral_norm,
         "compile_mode": cfg.compute.compile_mode,
         "device": cfg.device,

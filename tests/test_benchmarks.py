@@ -206,6 +206,48 @@ def test_report_includes_another_folders_curves_up_to_a_frame_budget(tmp_path):
         imitation.main(["report", "--out", str(here), "--include", str(here)])
 
 
+def test_compare_tabulates_each_seed_beside_the_other_folders(tmp_path):
+    """``compare``: per evaluation, seed by seed, with this folder's logged D accuracy."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import imitation
+
+    def finished(out, algo, seed, rows):
+        run = out / "runs" / f"E__{algo}__{seed}"
+        run.mkdir(parents=True)
+        summary = {"env": "E", "algo": algo, "seed": seed, "wall_s": 10.0, "env_frames": 300}
+        (run / "summary.json").write_text(json.dumps(summary))
+        (run / "eval.csv").write_text("env_frames,normalized_return\n" + rows)
+        imitation.write_tidy(out)
+        return run
+
+    here, there = tmp_path / "here", tmp_path / "there"
+    run = finished(here, "lapal_task_aware", 0, "0,0.0\n100,0.2\n150,0.5\n")
+    finished(here, "lapal_task_aware", 1, "0,0.1\n100,0.4\n")
+    logs = run / "logs" / "scalars" / "discriminator"
+    logs.mkdir(parents=True)
+    (logs / "accuracy_agent.csv").write_text("100,0.9\n")
+    (logs / "accuracy_expert.csv").write_text("100,0.8\n")
+    finished(there, "lapal_task_aware", 0, "0,0.0\n100,0.1\n200,0.7\n")
+    finished(there, "lapal_task_aware", 2, "0,0.0\n")  # no seed 2 here: left out
+    imitation.main(
+        ["compare", "--out", str(here), "--against", str(there), "--names", "new", "old"]
+    )
+    table = (here / "compare.md").read_text()
+    assert "| frames | seed 0, new | seed 0, old | D accuracy agent / expert, new, seed 0 |" in table
+    assert "| 100 | 0.200 | 0.100 | 0.900 / 0.800 |" in table
+    assert "| 150 | 0.500 |  |  |" in table and "| 200 |  | 0.700 |  |" in table
+    assert "seed 1" not in table and "seed 2" not in table  # only the seeds both have
+    # the mean after frame 0 stops at the earlier last evaluation (150 here, 200 there)
+    assert "- seed 0, to 150: new 0.350 (2 evaluations), old 0.100 (1)" in table
+    other = tmp_path / "other"
+    finished(other, "lapal_task_aware", 5, "0,0.0\n")
+    with pytest.raises(SystemExit, match="no seed is in both"):
+        imitation.main(["compare", "--out", str(here), "--against", str(other)])
+    finished(other, "gail", 0, "0,0.0\n")
+    with pytest.raises(SystemExit, match="pick one with --algo"):
+        imitation.main(["compare", "--out", str(here), "--against", str(other)])
+
+
 def test_largest_drop_measures_falls_below_the_running_best():
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from imitation import largest_drop
@@ -281,6 +323,8 @@ def test_report_figure_ends_the_n_seed_curve_where_a_seed_stops(tmp_path):
     assert seed_segments({0: [0.0], 100: [0.2]}) == (1, [0, 100], [])
     # a seed missing an early evaluation: the full segment still runs to the last full one
     assert seed_segments({0: [0.0], 100: [0.4, 0.5], 200: [0.6]}) == (2, [0, 100], [200])
+    # an evaluation off the grid that only one seed has, between full ones, is left out
+    assert seed_segments({0: [0.0, 0.1], 50: [0.9], 100: [0.4, 0.5]}) == (2, [0, 100], [])
     curves = [
         {"algo": "lapal", "env_frames": str(f), "normalized_return": str(v)}
         for f, vs in by_frames.items()

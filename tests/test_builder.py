@@ -82,6 +82,22 @@ def test_each_variant_is_wired_as_documented(
     assert any(not torch.equal(a, b) for a, b in zip(before, run.actor.parameters()))
 
 
+def test_gradient_penalty_through_the_encoder_is_wired_task_aware_only(demos):
+    env, run = _build(
+        "lapal", "task_aware", demos, gradient_penalty=1.0, gradient_penalty_space="env_action"
+    )
+    assert run.adversarial.loss.gradient_penalty_through_encoder
+    with torch.no_grad():
+        run.store(run.wrap_env(env).rollout(16, run.actor))
+    run.step(frames=64)
+    assert run.adversarial.num_updates == 1
+    _, default = _build("lapal", "task_aware", demos, gradient_penalty=1.0)
+    assert not default.adversarial.loss.gradient_penalty_through_encoder
+    for algo, mode in (("gail", "task_agnostic"), ("lapal", "task_agnostic")):
+        with pytest.raises(ValueError, match="needs a CVAE and mode='task_aware'"):
+            _build(algo, mode, demos, gradient_penalty=1.0, gradient_penalty_space="env_action")
+
+
 def test_state_dict_round_trip_restores_every_piece(demos):
     env, run = _build("lapal", "task_aware", demos)
     with torch.no_grad():

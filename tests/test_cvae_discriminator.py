@@ -126,6 +126,77 @@ def test_gradient_penalty_is_reported_and_differentiable():
     assert all(w.grad is not None and w.grad.abs().sum() > 0 for w in weights)
 
 
+def _env_pairs(n=64, obs_dim=5, act_dim=3):
+    torch.manual_seed(0)
+    return TensorDict(
+        expert_observation=torch.randn(n, obs_dim),
+        expert_action=torch.rand(n, act_dim) * 2 - 1,
+        agent_observation=torch.randn(n, obs_dim),
+        agent_action=torch.rand(n, act_dim) * 2 - 1,
+        batch_size=[n],
+    )
+
+
+def _penalty_grads(through_encoder: bool):
+    torch.manual_seed(1)
+    cvae = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,))
+    disc = Discriminator(5, 2, num_cells=(16,))
+    loss = DiscriminatorLoss(
+        disc,
+        action_encoder=cvae,
+        train_encoder=True,
+        gradient_penalty=10.0,
+        gradient_penalty_through_encoder=through_encoder,
+    )
+    torch.manual_seed(2)  # the same interpolation weights for both spaces
+    penalty = loss(_env_pairs())["loss_gradient_penalty"]
+    penalty.backward()
+    enc = [p.grad for p in cvae.encoder.parameters()]
+    return float(penalty.detach()), enc, [p.grad for p in disc.parameters()]
+
+
+def test_gradient_penalty_through_the_encoder_reaches_it():
+    """The default penalty holds the latents fixed; through the encoder it trains the encoder."""
+    fixed, enc_fixed, disc_fixed = _penalty_grads(False)
+    through, enc_through, disc_through = _penalty_grads(True)
+    assert all(g is None or g.abs().sum() == 0 for g in enc_fixed)
+    assert all(g is not None and g.abs().sum() > 0 for g in enc_through)
+    assert any(g is not None and g.abs().sum() > 0 for g in disc_through)
+    assert fixed > 0 and through > 0 and abs(fixed - through) > 1e-6  # different inputs
+
+
+def test_gradient_penalty_through_the_encoder_is_the_composed_classifiers():
+    """Its value is (|grad_u D(s, g(s, a))| - 1)^2 on env pairs u mixed as the loss mixes them."""
+    torch.manual_seed(1)
+    cvae = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,))
+    disc = Discriminator(5, 2, num_cells=(16,))
+    loss = DiscriminatorLoss(
+        disc, action_encoder=cvae, train_encoder=True, gradient_penalty=2.0,
+        gradient_penalty_through_encoder=True,
+    )
+    data = _env_pairs(n=16)
+    torch.manual_seed(3)
+    got = loss(data)["loss_gradient_penalty"]
+    torch.manual_seed(3)
+    eps = torch.rand(16, 1)
+    expert = torch.cat([data["expert_observation"], data["expert_action"]], -1)
+    agent = torch.cat([data["agent_observation"], data["agent_action"]], -1)
+    u = (eps * expert + (1 - eps) * agent).requires_grad_(True)
+    x = disc(u[:, :5], cvae.encode(u[:, :5], u[:, 5:]))
+    (grad,) = torch.autograd.grad(x.sum(), u)
+    want = 2.0 * (grad.norm(dim=-1) - 1).pow(2).mean()
+    torch.testing.assert_close(got, want)
+
+
+def test_gradient_penalty_through_the_encoder_needs_a_trained_encoder():
+    cvae = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,))
+    with pytest.raises(ValueError, match="train_encoder=True"):
+        DiscriminatorLoss(
+            Discriminator(5, 2), action_encoder=cvae, gradient_penalty=1.0,
+            gradient_penalty_through_encoder=True,
+        )
+
+
 def test_spectral_norm_bounds_layer_norms():
     disc = Discriminator(4, 2, num_cells=(32, 32), spectral_norm=True)
     disc(torch.randn(64, 4), torch.randn(64, 2))  # power iteration runs in train mode

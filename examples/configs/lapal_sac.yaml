@@ -48,6 +48,7 @@ discriminator:
   lr_decay: false
   reward_form: log_d
   gradient_penalty: 0.0
+  gradient_penalty_space: input
   spectral_norm: false
 sac:
   loss: fast

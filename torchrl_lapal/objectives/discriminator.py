@@ -27,7 +27,14 @@ class DiscriminatorLoss(LossModule):
 
     which is :math:`-\left(\mathbb E_E \log D + \mathbb E_\pi \log(1 - D)\right)`, the
     negated GAIL objective, plus an optional gradient penalty on inputs
-    :math:`\hat u` interpolated between expert and agent pairs.
+    :math:`\hat u` interpolated between expert and agent pairs: by default the
+    discriminator's own inputs :math:`(s, \bar a)` (:math:`(s, a)` for GAIL), with the
+    latents held fixed. With ``gradient_penalty_through_encoder=True`` (task-aware
+    LAPAL) :math:`\hat u` interpolates the *env* pairs :math:`(s, a)` and
+    :math:`x = D(\hat s, g(\hat s, \hat a))`, so the penalty's gradient reaches the
+    encoder too: it bounds how sharply the composed classifier :math:`D \circ g`
+    changes in the env's action space, which the encoder could otherwise sharpen
+    while :math:`D` alone stays smooth.
 
     With ``action_encoder`` (LAPAL) the loss reads *env* actions and encodes both
     expert and agent pairs with the same encoder :math:`\bar a = g(s, a)` before
@@ -58,6 +65,9 @@ class DiscriminatorLoss(LossModule):
         train_encoder (bool, optional): let the gradient reach the encoder. Defaults to ``False``.
         gradient_penalty (float, optional): weight of the gradient penalty. Defaults to ``0``.
         gradient_penalty_target (float, optional): target gradient norm ``c``. Defaults to ``1``.
+        gradient_penalty_through_encoder (bool, optional): interpolate env pairs and
+            penalise :math:`D \circ g` (the gradient reaches the encoder); needs
+            ``train_encoder=True``. Defaults to ``False`` (the discriminator's inputs).
         consistency_weight (float, optional): weight :math:`\lambda` of the encoder
             consistency term; needs ``train_encoder=True``. Defaults to ``0``.
         consistency_beta (float, optional): KL weight :math:`\beta` inside it. Defaults to ``1e-3``.
@@ -108,6 +118,7 @@ class DiscriminatorLoss(LossModule):
         train_encoder: bool = False,
         gradient_penalty: float = 0.0,
         gradient_penalty_target: float = 1.0,
+        gradient_penalty_through_encoder: bool = False,
         consistency_weight: float = 0.0,
         consistency_beta: float = 1e-3,
     ) -> None:
@@ -122,11 +133,17 @@ class DiscriminatorLoss(LossModule):
             )
         if gradient_penalty < 0:
             raise ValueError(f"gradient_penalty must be >= 0, got {gradient_penalty}")
+        if gradient_penalty_through_encoder and not train_encoder:
+            raise ValueError(
+                "gradient_penalty_through_encoder=True penalises the trained encoder: "
+                "it needs train_encoder=True (task-aware LAPAL)"
+            )
         self.discriminator = discriminator
         self.action_encoder = action_encoder
         self.train_encoder = train_encoder
         self.gradient_penalty = gradient_penalty
         self.gradient_penalty_target = gradient_penalty_target
+        self.gradient_penalty_through_encoder = bool(gradient_penalty_through_encoder)
         self.consistency_weight = float(consistency_weight)
         self.consistency_beta = float(consistency_beta)
 
@@ -176,7 +193,14 @@ class DiscriminatorLoss(LossModule):
             "logits_agent": logits_a.detach().mean(),
         }
         if self.gradient_penalty > 0:
-            penalty = self._gradient_penalty(obs_e, act_e, obs_a, act_a)
+            if self.gradient_penalty_through_encoder:
+                assert self.action_encoder is not None
+                dtype = self.action_encoder.action_loc.dtype
+                penalty = self._gradient_penalty(
+                    obs_e, env_act_e.to(dtype), obs_a, agent_action.to(dtype), encode=True
+                )
+            else:
+                penalty = self._gradient_penalty(obs_e, act_e, obs_a, act_a)
             out["loss_gradient_penalty"] = self.gradient_penalty * penalty
         if self.consistency_weight > 0:
             assert self.action_encoder is not None
@@ -193,8 +217,19 @@ class DiscriminatorLoss(LossModule):
         return out
 
     def _gradient_penalty(
-        self, obs_e: torch.Tensor, act_e: torch.Tensor, obs_a: torch.Tensor, act_a: torch.Tensor
+        self,
+        obs_e: torch.Tensor,
+        act_e: torch.Tensor,
+        obs_a: torch.Tensor,
+        act_a: torch.Tensor,
+        *,
+        encode: bool = False,
     ) -> torch.Tensor:
+        """Mean ``(|grad_u x| - c)^2`` on ``u`` mixed between the expert and agent pairs.
+
+        With ``encode`` the mixed pairs are env pairs, encoded (with gradient) before
+        the discriminator, so ``grad_u`` is taken through the encoder.
+        """
         dtype = act_e.dtype
         n = min(obs_e.shape[0], obs_a.shape[0])
         expert = torch.cat([obs_e[:n].to(dtype), act_e[:n]], -1).detach()
@@ -202,6 +237,10 @@ class DiscriminatorLoss(LossModule):
         eps = torch.rand(n, 1, dtype=dtype, device=expert.device)
         mixed = (eps * expert + (1 - eps) * agent).requires_grad_(True)
         d_obs = obs_e.shape[-1]
-        logits = self.discriminator(mixed[..., :d_obs], mixed[..., d_obs:])
+        obs, act = mixed[..., :d_obs], mixed[..., d_obs:]
+        if encode:
+            assert self.action_encoder is not None
+            act = self.action_encoder.encode(obs, act)
+        logits = self.discriminator(obs, act)
         (grad,) = torch.autograd.grad(logits.sum(), mixed, create_graph=True)
         return (grad.norm(dim=-1) - self.gradient_penalty_target).pow(2).mean()

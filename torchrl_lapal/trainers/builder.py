@@ -135,6 +135,26 @@ def check_mode(mode: str) -> str:
     return mode
 
 
+#: Where :class:`DiscriminatorLoss`'s gradient penalty interpolates (``discriminator.gradient_penalty_space``).
+PENALTY_SPACES = ("input", "env_action")
+
+
+def check_penalty_space(space: str, train_encoder: bool) -> bool:
+    """Whether the gradient penalty runs through the encoder (``space="env_action"``).
+
+    Raises ``ValueError`` for a space not in :data:`PENALTY_SPACES`, or for
+    ``"env_action"`` without a trained encoder (task-aware LAPAL).
+    """
+    if space not in PENALTY_SPACES:
+        raise ValueError(f"gradient_penalty_space must be one of {PENALTY_SPACES}, got {space!r}")
+    if space == "env_action" and not train_encoder:
+        raise ValueError(
+            "gradient_penalty_space='env_action' penalises through the trained encoder: "
+            "it needs a CVAE and mode='task_aware'"
+        )
+    return space == "env_action"
+
+
 def make_sac_loss(
     actor,
     critic,
@@ -188,6 +208,7 @@ def make_adversarial_updater(
     update_every_frames: int = 256,
     batch_size: int = 256,
     gradient_penalty: float = 0.0,
+    gradient_penalty_space: str = "input",
     max_updates_per_call: int = 1,
     lr_decay_frames: int | None = None,
     device: str | torch.device = "cpu",
@@ -219,6 +240,10 @@ def make_adversarial_updater(
       ``consistency_beta``; see :class:`DiscriminatorLoss`), and every reward
       encodes the sampled env action with the current encoder.
 
+    ``gradient_penalty`` weights :class:`DiscriminatorLoss`'s gradient penalty, taken on
+    the discriminator's inputs (``gradient_penalty_space="input"``) or, task-aware only,
+    on env pairs through the encoder (``"env_action"``; :func:`check_penalty_space`).
+
     For fast loops the returned updater carries ``reward_model`` (the
     :class:`DiscriminatorReward`, whose :meth:`~DiscriminatorReward.reward` a
     :class:`~torchrl_lapal.trainers.SACUpdater` can compute inside its compiled step),
@@ -239,6 +264,7 @@ def make_adversarial_updater(
         action_encoder=None if frozen else cvae,
         train_encoder=train_encoder,
         gradient_penalty=gradient_penalty,
+        gradient_penalty_through_encoder=check_penalty_space(gradient_penalty_space, train_encoder),
         consistency_weight=consistency_weight if train_encoder else 0.0,
         consistency_beta=consistency_beta,
     )
@@ -525,6 +551,7 @@ def build_imitation(
     disc_lr_decay_frames: int | None = None,
     reward_form: str = "log_d",
     gradient_penalty: float = 0.0,
+    gradient_penalty_space: str = "input",
     spectral_norm: bool = False,
     env_reward: bool = False,
     batch_size: int = 256,
@@ -693,6 +720,7 @@ def build_imitation(
         update_every_frames=disc_every_frames,
         batch_size=batch_size,
         gradient_penalty=gradient_penalty,
+        gradient_penalty_space=gradient_penalty_space,
         # Called once per SAC update: enough updates per call to keep up at low UTD.
         max_updates_per_call=max(1, math.ceil(1 / (utd * disc_every_frames))),
         lr_decay_frames=disc_lr_decay_frames,

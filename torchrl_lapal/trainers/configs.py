@@ -320,12 +320,18 @@ class DiscriminatorConfig(_Checks):
         "log_d", "log_d (log D, authors' configs), gail (-log(1-D)) or airl (logit)"
     )
     gradient_penalty: float = option(0.0, "gradient-penalty weight")
+    gradient_penalty_space: str = option(
+        "input",
+        "where the penalty interpolates: input (the discriminator's inputs, latents held "
+        "fixed) or env_action (env pairs, through the encoder; needs mode=task_aware)",
+    )
     spectral_norm: bool = option(False, "spectral norm on the discriminator's layers")
 
     def __post_init__(self) -> None:
         self.positive("lr", "every_frames")
         self.choice("reward_form", ("log_d", "gail", "airl"))
         self.non_negative("gradient_penalty")
+        self.choice("gradient_penalty_space", ("input", "env_action"))
 
 
 @dataclass
@@ -466,6 +472,13 @@ class LapalSACConfig(_Checks):
         if self.algo == "gail" and self.sac.latent_prior_weight:
             raise ValueError(
                 "sac.latent_prior_weight is for algo=lapal (a latent policy); GAIL has no CVAE prior"
+            )
+        if self.discriminator.gradient_penalty_space == "env_action" and not (
+            self.algo == "lapal" and self.mode == "task_aware"
+        ):
+            raise ValueError(
+                "discriminator.gradient_penalty_space=env_action penalises through the trained "
+                "encoder: it needs algo=lapal mode=task_aware (elsewhere use input)"
             )
         check_ray_device(self.collector, self.device)
 
