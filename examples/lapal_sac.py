@@ -98,6 +98,7 @@ def build_options(cfg: LapalSACConfig) -> dict:
         "utd": sac.utd,
         "actor_delay_frames": sac.actor_delay_frames,
         "latent_prior_weight": sac.latent_prior_weight,
+        "expert_bc_weight": sac.expert_bc_weight,
         "env_reward": sac.env_reward,
         "decoder_lr": aware.decoder_lr,
         "encoder_lr": aware.encoder_lr,

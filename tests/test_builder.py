@@ -98,6 +98,21 @@ def test_gradient_penalty_through_the_encoder_is_wired_task_aware_only(demos):
             _build(algo, mode, demos, gradient_penalty=1.0, gradient_penalty_space="env_action")
 
 
+@pytest.mark.parametrize("algo", ["lapal", "gail"])
+def test_expert_bc_reads_the_expert_buffers_pairs_in_the_policys_space(demos, algo):
+    env, run = _build(algo, "task_agnostic", demos, expert_bc_weight=0.5)
+    assert run.loss.expert_bc_weight == pytest.approx(0.5)
+    assert run.step.expert_sample is not None
+    expert = run.step.expert_sample()
+    assert expert["action"].shape[-1] == run.policy_spec.shape[-1]  # latents for LAPAL
+    with torch.no_grad():
+        run.store(run.wrap_env(env).rollout(16, run.actor))
+    out = run.step(frames=64)
+    assert 0 < float(out["expert_bc_mse"]) < 4  # actions in a [-1, 1]-scaled box
+    with pytest.raises(ValueError, match="expert_bc_weight is for GAIL and task-agnostic"):
+        _build("lapal", "task_aware", demos, expert_bc_weight=0.5)
+
+
 def test_state_dict_round_trip_restores_every_piece(demos):
     env, run = _build("lapal", "task_aware", demos)
     with torch.no_grad():
@@ -220,7 +235,12 @@ def test_a_run_resumed_inside_the_actor_delay_releases_the_policy_at_its_frame(d
     assert again.sac_step.optimizer.param_groups[0]["lr"] == 1e-5
 
 
-FAST_ONLY_VALUES = {"actor_lr": 1e-5, "actor_delay_frames": 10, "latent_prior_weight": 0.1}
+FAST_ONLY_VALUES = {
+    "actor_lr": 1e-5,
+    "actor_delay_frames": 10,
+    "latent_prior_weight": 0.1,
+    "expert_bc_weight": 0.1,
+}
 
 
 @pytest.mark.parametrize("name", sorted(FAST_SAC_ONLY))

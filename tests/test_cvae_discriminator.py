@@ -158,6 +158,7 @@ def _penalty_grads(through_encoder: bool):
 def test_gradient_penalty_through_the_encoder_reaches_it():
     """The default penalty holds the latents fixed; through the encoder it trains the encoder."""
     fixed, enc_fixed, disc_fixed = _penalty_grads(False)
+    assert any(g is not None and g.abs().sum() > 0 for g in disc_fixed)
     through, enc_through, disc_through = _penalty_grads(True)
     assert all(g is None or g.abs().sum() == 0 for g in enc_fixed)
     assert all(g is not None and g.abs().sum() > 0 for g in enc_through)

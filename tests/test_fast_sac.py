@@ -194,6 +194,81 @@ def test_latent_prior_in_task_aware_reads_the_latent_and_moves_only_the_actor():
     assert any(not torch.allclose(a, b) for a, b in zip(grads[0][:n_actor], grads[1][:n_actor]))
 
 
+def _bc_pair(weight, alpha_init=0.3):
+    """Two FastSACLosses with identical parameters, without and with expert behaviour cloning."""
+    spec, actor, critic = _nets()
+    kw = {"action_spec": spec, "alpha_init": alpha_init}
+    plain = FastSACLoss(actor, critic, **kw)
+    cloning = FastSACLoss(*_nets()[1:], **kw, expert_bc_weight=weight)
+    for loss in (plain, cloning):
+        loss.make_value_estimator(gamma=0.9)
+    cloning.load_state_dict(plain.state_dict())
+    return plain, cloning
+
+
+def _with_expert(batch, n=B):
+    batch = batch.clone()
+    batch["expert"] = TensorDict(
+        observation=torch.randn(n, OBS), action=torch.rand(n, ACT) * 1.6 - 0.8, batch_size=[n]
+    )
+    return batch
+
+
+def test_expert_bc_adds_its_term_to_the_actor_loss_only():
+    weight = 0.7
+    plain, cloning = _bc_pair(weight)
+    batch = _with_expert(_batch())
+    assert "expert_bc_mse" in cloning.output_names and "expert_bc_mse" not in plain.output_names
+    tensors = cloning.batch_tensors(batch)
+    next_noise, noise = plain.draw_noise(tensors[0])
+    outs = [
+        loss.functional_objective(
+            loss.parameter_groups(), loss.target_parameters(), tensors, next_noise, noise
+        )
+        for loss in (plain, cloning)
+    ]
+    # The term, from the actor's deterministic action on expert states (computed here).
+    groups = plain.parameter_groups()
+    obs, expert_obs, expert_action = tensors[0], tensors[5], tensors[6]
+    action, _ = plain.sample_action(groups["actor"], obs, noise)
+    q = plain._critic_ensemble(groups["critic"], obs, action).min(0).values
+    loc, _ = plain._loc_scale(groups["actor"], expert_obs)
+    sq_err = (loc.tanh() - expert_action).pow(2).sum(-1).mean()  # the box is [-1, 1]
+    term = weight * q.abs().mean() * 0.5 * sq_err
+    assert term > 0
+    torch.testing.assert_close(outs[1][0], outs[0][0] + term)
+    torch.testing.assert_close(outs[1][-1], sq_err / ACT)  # expert_bc_mse
+    for name, a, b in zip(plain.output_names[1:], outs[0][1:], outs[1][1:]):
+        torch.testing.assert_close(a, b, msg=name)  # critic, temperature: untouched
+
+
+def test_expert_bc_moves_the_policy_to_the_expert_and_needs_expert_pairs():
+    batch = _with_expert(_batch())
+
+    def bc_error(weight):
+        torch.manual_seed(3)
+        plain, cloning = _bc_pair(weight, alpha_init=1e-4)
+        loss = cloning if weight > 0 else plain  # plain: the same start, without the term
+        actor = loss.parameter_groups()["actor"]
+        opt = torch.optim.Adam(actor, lr=1e-2)
+        for _ in range(60):
+            opt.zero_grad()
+            loss(batch.clone())["loss_actor"].backward()
+            opt.step()
+        with torch.no_grad():
+            loc, _ = loss._loc_scale(actor, batch["expert", "observation"])
+            return float((loc.tanh() - batch["expert", "action"]).pow(2).mean())
+
+    assert bc_error(5.0) < 0.5 * bc_error(0.0)
+    _, cloning = _bc_pair(1.0)
+    with pytest.raises(KeyError, match="expert_bc_weight=1.0\\) reads expert pairs"):
+        cloning(_batch())
+    spec, actor, critic = _nets()
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="expert_bc_weight must be finite and >= 0"):
+            FastSACLoss(actor, critic, action_spec=spec, expert_bc_weight=bad)
+
+
 def test_latent_prior_weight_is_checked():
     spec, actor, critic = _nets()
     for bad in (-1.0, float("inf"), float("nan")):

@@ -64,6 +64,7 @@ sac:
   utd: 1.0
   actor_delay_frames: 0
   latent_prior_weight: 0.0
+  expert_bc_weight: 0.0
   env_reward: false
 task_aware:
   consistency_weight: 1.0

@@ -51,6 +51,18 @@ one weight fits reward scales that differ by orders of magnitude (TD3+BC divides
 term by that mean instead; multiplying the prior term leaves the entropy term's scale
 as in SAC).
 
+A second option, ``expert_bc_weight`` :math:`w_{BC} > 0` (default 0), adds behaviour
+cloning on expert pairs :math:`(s_E, a_E)` given with each batch (an expert batch under
+``"expert"``; for a LAPAL latent policy :math:`a_E` is the expert's latent action
+:math:`g(s_E, a_E)`), on the policy's deterministic action :math:`\mu(s_E)`, with the
+same :math:`\overline{|Q|}` scale:
+
+.. math::
+
+    L_\pi \mathrel{+}= w_{BC}\,\overline{|Q|}\;\tfrac12 \lVert \mu(s_E) - a_E \rVert^2,
+
+reported as ``expert_bc_mse`` (the squared error per action dimension).
+
 Supported networks are the ones :func:`~torchrl_lapal.modules.sac.make_sac_actor`
 and :func:`~torchrl_lapal.modules.sac.make_sac_critic` build (and any TorchRL
 actor/critic of the same shape): an MLP actor ending in a ``NormalParamExtractor``
@@ -64,12 +76,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import cast
 
 import torch
 import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import NormalParamExtractor
+from tensordict.utils import NestedKey
 from torch import Tensor, nn
 from torchrl.modules import TanhNormal
 from torchrl.objectives import SACLoss
@@ -100,7 +114,7 @@ class FastSACLoss(SACLoss):
     """:class:`~torchrl.objectives.SACLoss` computed as one functional program over a critic ensemble.
 
     Takes the arguments of ``SACLoss`` (see its documentation) plus
-    ``latent_prior_weight``; the options that change the algorithm beyond SAC v2 with
+    ``latent_prior_weight`` and ``expert_bc_weight``; the options that change the algorithm beyond SAC v2 with
     TD(0) targets are rejected with a ``ValueError``: a state-value network,
     ``reduction`` other than ``"mean"``, ``skip_done_states`` and prioritized weights.
 
@@ -113,6 +127,9 @@ class FastSACLoss(SACLoss):
     Keyword Args:
         latent_prior_weight (float, optional): weight :math:`w` of the actor's pull
             towards the latent prior (module docstring). Defaults to ``0`` (SAC).
+        expert_bc_weight (float, optional): weight :math:`w_{BC}` of behaviour cloning
+            on the expert pairs at ``expert_observation`` / ``expert_action`` (module
+            docstring). Defaults to ``0`` (SAC; no expert data read).
         **kwargs: the keyword arguments of ``SACLoss`` (``num_qvalue_nets``,
             ``loss_function``, ``alpha_init``, ``min_alpha``, ``max_alpha``,
             ``action_spec``, ``fixed_alpha``, ``target_entropy``, ...).
@@ -136,7 +153,23 @@ class FastSACLoss(SACLoss):
         >>> out["loss_actor"].backward()  # gradients reach the parameters, as with SACLoss
     """
 
+    @dataclass
+    class _AcceptedKeys(SACLoss._AcceptedKeys):
+        """``SACLoss``'s keys plus the expert pairs that ``expert_bc_weight > 0`` reads.
+
+        Attributes:
+            expert_observation (NestedKey): Defaults to ``("expert", "observation")``.
+            expert_action (NestedKey): the expert's action in the policy's action space.
+                Defaults to ``("expert", "action")``.
+        """
+
+        expert_observation: NestedKey = ("expert", "observation")
+        expert_action: NestedKey = ("expert", "action")
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
     #: Names of :meth:`functional_objective`'s outputs; those starting with ``loss_`` are summed.
+    #: With ``expert_bc_weight > 0`` an instance adds ``expert_bc_mse``.
     output_names: tuple[str, ...] = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
     _defer_build = False
 
@@ -147,12 +180,15 @@ class FastSACLoss(SACLoss):
         value_network=None,
         *,
         latent_prior_weight: float = 0.0,
+        expert_bc_weight: float = 0.0,
         **kwargs,
     ) -> None:
-        if not (math.isfinite(latent_prior_weight) and latent_prior_weight >= 0):
-            raise ValueError(
-                f"latent_prior_weight must be finite and >= 0, got {latent_prior_weight}"
-            )
+        for name, weight in (
+            ("latent_prior_weight", latent_prior_weight),
+            ("expert_bc_weight", expert_bc_weight),
+        ):
+            if not (math.isfinite(weight) and weight >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {weight}")
         if value_network is not None:
             raise ValueError("FastSACLoss implements SAC v2 (no state-value network)")
         for option, default in (
@@ -178,6 +214,10 @@ class FastSACLoss(SACLoss):
         super().__init__(actor_network, qvalue_network, **kwargs)
         #: Weight of the actor's pull towards the latent prior (module docstring); 0: SAC.
         self.latent_prior_weight = float(latent_prior_weight)
+        #: Weight of behaviour cloning on the expert pairs (module docstring); 0: none.
+        self.expert_bc_weight = float(expert_bc_weight)
+        if self.expert_bc_weight > 0:
+            self.output_names = (*type(self).output_names, "expert_bc_mse")
         self.target_entropy  # noqa: B018 - SACLoss creates this buffer lazily; not inside a transform
         if not self._defer_build:  # subclasses that add networks build once those exist
             self._build_program()
@@ -362,8 +402,12 @@ class FastSACLoss(SACLoss):
         gamma: float | None = None,
         *,
         to_critic: Callable[[Tensor, Tensor], Tensor] | None = None,
-    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        expert: tuple[Tensor, Tensor] | None = None,
+    ) -> tuple[Tensor, ...]:
         """The SAC losses on plain tensors: ``(loss_actor, loss_qvalue, loss_alpha, alpha, entropy)``.
+
+        With ``expert=(observation, action)`` and ``expert_bc_weight > 0`` the actor loss
+        has the behaviour-cloning term and ``expert_bc_mse`` is appended.
 
         ``reward`` and ``terminated`` have shape ``[B]`` or ``[B, 1]``; ``next_noise``
         and ``noise`` are standard-normal ``[B, action_dim]`` draws for the next and
@@ -406,7 +450,14 @@ class FastSACLoss(SACLoss):
             prior = 0.5 * policy_action.pow(2).sum(-1).mean()
             loss_actor = loss_actor + self.latent_prior_weight * q_pi.detach().abs().mean() * prior
         loss_alpha = (-log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-        return loss_actor, loss_qvalue, loss_alpha, alpha, -log_prob.detach().mean()
+        out = (loss_actor, loss_qvalue, loss_alpha, alpha, -log_prob.detach().mean())
+        if self.expert_bc_weight > 0 and expert is not None:
+            expert_obs, expert_action = expert
+            mode, _ = self.sample_action(actor_params, expert_obs, torch.zeros_like(expert_action))
+            sq_err = (mode - expert_action).pow(2).sum(-1).mean()
+            scale = self.expert_bc_weight * q_pi.detach().abs().mean()
+            out = (loss_actor + scale * 0.5 * sq_err, *out[1:], sq_err.detach() / mode.shape[-1])
+        return out
 
     def functional_objective(
         self,
@@ -439,7 +490,14 @@ class FastSACLoss(SACLoss):
             noise,
             gamma=gamma,
             to_critic=self._to_critic(params),
+            expert=self._expert_pairs(tensors),
         )
+
+    def _expert_pairs(self, tensors: Sequence[Tensor | None]) -> tuple[Tensor, Tensor] | None:
+        """The expert ``(observation, action)`` that :meth:`batch_tensors` read, if any."""
+        if self.expert_bc_weight == 0:
+            return None
+        return cast(Tensor, tensors[5]), cast(Tensor, tensors[6])
 
     def _to_critic(
         self, params: Mapping[str, Sequence[Tensor]]
@@ -456,15 +514,27 @@ class FastSACLoss(SACLoss):
         )
 
     def batch_tensors(self, tensordict: TensorDictBase) -> tuple[Tensor, ...]:
-        """``(observation, action, reward, next_observation, terminated)`` read with the loss's keys."""
+        """``(observation, action, reward, next_observation, terminated)`` read with the loss's keys,
+        then ``(expert_observation, expert_action)`` with ``expert_bc_weight > 0``."""
         keys = self.tensor_keys
-        return (
+        tensors = (
             tensordict.get(self._obs_key),
             tensordict.get(keys.action),
             tensordict.get(("next", keys.reward)),
             tensordict.get(("next", self._obs_key)),
             tensordict.get(("next", keys.terminated)),
         )
+        if self.expert_bc_weight == 0:
+            return tensors
+        expert_obs = tensordict.get(keys.expert_observation, None)
+        expert_action = tensordict.get(keys.expert_action, None)
+        if expert_obs is None or expert_action is None:
+            raise KeyError(
+                f"FastSACLoss(expert_bc_weight={self.expert_bc_weight}) reads expert pairs at "
+                f"{keys.expert_observation!r} and {keys.expert_action!r}; attach an expert batch "
+                "(ImitationStep(expert_sample=...)) or pass expert_bc_weight=0"
+            )
+        return (*tensors, expert_obs, expert_action.to(tensors[0].dtype))
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensors = self.batch_tensors(tensordict)

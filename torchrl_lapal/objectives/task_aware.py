@@ -59,7 +59,6 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import Tensor
-from torchrl.objectives import SACLoss
 
 from torchrl_lapal.modules.cvae import ActionCVAE
 from torchrl_lapal.modules.functional import mlp_forward, mlp_structure
@@ -120,7 +119,7 @@ class TaskAwareSACLoss(FastSACLoss):
     """
 
     @dataclass
-    class _AcceptedKeys(SACLoss._AcceptedKeys):
+    class _AcceptedKeys(FastSACLoss._AcceptedKeys):
         """``SACLoss``'s keys plus the env action and the expert pairs.
 
         Attributes:
@@ -153,6 +152,11 @@ class TaskAwareSACLoss(FastSACLoss):
             )
         if consistency_weight < 0:
             raise ValueError(f"consistency_weight must be >= 0, got {consistency_weight}")
+        if kwargs.get("expert_bc_weight", 0):
+            raise ValueError(
+                "TaskAwareSACLoss does not take expert_bc_weight: its expert pairs are env "
+                "actions, its policy's are latents (use the consistency term)"
+            )
         super().__init__(actor_network, qvalue_network, **kwargs)
         self.consistency_weight = float(consistency_weight)
         # The decoder is registered (its parameters are the loss's); the CVAE itself is only

@@ -559,6 +559,7 @@ def build_imitation(
     utd: float = 1.0,
     actor_delay_frames: int = 0,
     latent_prior_weight: float = 0.0,
+    expert_bc_weight: float = 0.0,
     compile: bool | str = "auto",
     compile_discriminator: bool | str | None = None,
     compile_mode: str | None = None,
@@ -592,6 +593,11 @@ def build_imitation(
         latent_prior_weight: weight of the actor's pull towards the CVAE's prior, scaled
             by the batch's mean :math:`|Q|` (:class:`~torchrl_lapal.FastSACLoss`); 0
             (default) is plain SAC. LAPAL only; needs ``sac_loss="fast"``.
+        expert_bc_weight: weight of behaviour cloning on expert batches drawn from the
+            discriminator's expert buffer (the expert's latent actions for task-agnostic
+            LAPAL, its env actions for GAIL), scaled like ``latent_prior_weight``
+            (:class:`~torchrl_lapal.FastSACLoss`); 0 (default): none. Not task-aware; needs
+            ``sac_loss="fast"``.
         compile: ``"auto"``, ``True`` or ``False`` for the SAC step and the discriminator
             update (the latter runs eagerly with a gradient penalty or spectral norm).
         compile_discriminator: the discriminator update's own setting (default: ``compile``).
@@ -632,10 +638,16 @@ def build_imitation(
             f"latent_prior_weight pulls a latent policy towards the CVAE's prior; "
             f"{algorithm.label} has no latent space"
         )
+    if expert_bc_weight and algorithm.trains_cvae:
+        raise ValueError(
+            "expert_bc_weight is for GAIL and task-agnostic LAPAL; task-aware LAPAL's decoder "
+            "has its consistency term instead"
+        )
     fast_only = dict(
         actor_lr=actor_lr,
         actor_delay_frames=actor_delay_frames,
         latent_prior_weight=latent_prior_weight,
+        expert_bc_weight=expert_bc_weight,
     )
     refuse_fast_only(sac_loss, fast_only)
     if algorithm.trains_cvae and sac_loss != "fast":
@@ -690,6 +702,7 @@ def build_imitation(
             mode=algorithm.mode,
             consistency_weight=consistency_weight,
             latent_prior_weight=latent_prior_weight,
+            expert_bc_weight=expert_bc_weight,
             **sac_kw,
         )
     else:
@@ -759,9 +772,10 @@ def build_imitation(
         sac_step,
         UniformStorageSampler(replay, batch_size).sample if fast else replay.sample,
         None if env_reward else adversarial,
-        # Task-aware: expert pairs for the decoder's consistency term.
+        # Task-aware: expert pairs for the decoder's consistency term; with behaviour
+        # cloning: the expert buffer's pairs (latent actions for task-agnostic LAPAL).
         expert_sample=adversarial.expert_buffer.sample
-        if algorithm.trains_cvae and consistency_weight > 0
+        if (algorithm.trains_cvae and consistency_weight > 0) or expert_bc_weight > 0
         else None,
         actor_delay_frames=actor_delay_frames,
     )

@@ -78,6 +78,7 @@ FAST_SAC_ONLY: dict[str, tuple[Any, str]] = {
     "actor_lr": (None, "per-group learning rates"),
     "actor_delay_frames": (0, "per-group learning rates"),
     "latent_prior_weight": (0.0, "FastSACLoss"),
+    "expert_bc_weight": (0.0, "FastSACLoss"),
 }
 
 
@@ -363,6 +364,12 @@ class SACConfig(_Checks):
         "LAPAL: weight of the actor's pull towards the CVAE's prior N(0, I), scaled by the "
         "batch's mean |Q| (0: plain SAC); needs sac.loss=fast",
     )
+    expert_bc_weight: float = option(
+        0.0,
+        "weight of behaviour cloning of the expert's actions (LAPAL: its latent actions) "
+        "on expert states, scaled by the batch's mean |Q| (0: none); GAIL or task-agnostic "
+        "LAPAL, needs sac.loss=fast",
+    )
     env_reward: bool = option(
         False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
     )
@@ -371,7 +378,7 @@ class SACConfig(_Checks):
         self.choice("loss", ("fast", "torchrl"))
         self.positive("lr", "alpha_init", "tau", "batch_size", "buffer_size", "utd")
         self.positive("actor_lr", allow_none=True)
-        self.non_negative("actor_delay_frames", "latent_prior_weight")
+        self.non_negative("actor_delay_frames", "latent_prior_weight", "expert_bc_weight")
         values = {name: getattr(self, name) for name in FAST_SAC_ONLY}
         refuse_fast_only(self.loss, values, prefix="sac.", needs="sac.loss=fast")
         self.fraction("gamma")
@@ -472,6 +479,11 @@ class LapalSACConfig(_Checks):
         if self.algo == "gail" and self.sac.latent_prior_weight:
             raise ValueError(
                 "sac.latent_prior_weight is for algo=lapal (a latent policy); GAIL has no CVAE prior"
+            )
+        if self.sac.expert_bc_weight and self.algo == "lapal" and self.mode == "task_aware":
+            raise ValueError(
+                "sac.expert_bc_weight is for algo=gail or mode=task_agnostic (task-aware LAPAL's "
+                "decoder has its consistency term instead)"
             )
         if self.discriminator.gradient_penalty_space == "env_action" and not (
             self.algo == "lapal" and self.mode == "task_aware"
