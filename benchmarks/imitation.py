@@ -404,7 +404,10 @@ def cmd_compare(args) -> None:
         runs = sorted((args.out / "runs").glob(f"{env}__*__{seed}"))
         runs = [r for r in runs if r.is_dir()]
         if len(runs) == 1:
-            agent, expert = _scalars(runs[0], "accuracy_agent"), _scalars(runs[0], "accuracy_expert")
+            agent, expert = (
+                _scalars(runs[0], "accuracy_agent"),
+                _scalars(runs[0], "accuracy_expert"),
+            )
             if agent:
                 accuracy[seed] = (agent, expert)
     header = ["frames"]
@@ -490,7 +493,9 @@ def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> N
         )
         # Where some seeds have stopped: each remaining seed's own curve, dotted, from the
         # last evaluation every seed has (a mean over a changing set of seeds would jump).
-        label = f"{algo} (fewer seeds: n={min(len(by_frames[x]) for x in fewer)})" if fewer else None
+        label = (
+            f"{algo} (fewer seeds: n={min(len(by_frames[x]) for x in fewer)})" if fewer else None
+        )
         for points in by_seed.values():
             tail = sorted(x for x in points if x >= full[-1])
             if len(tail) > 1:
@@ -544,7 +549,10 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--against", type=Path, required=True, help="the other benchmark folder")
     c.add_argument("--algo", default=None, help="the algorithm to compare (default: the only one)")
     c.add_argument(
-        "--names", nargs=2, default=["here", "there"], metavar=("OUT", "AGAINST"),
+        "--names",
+        nargs=2,
+        default=["here", "there"],
+        metavar=("OUT", "AGAINST"),
         help="column names of the two folders",
     )
     return p

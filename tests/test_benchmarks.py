@@ -233,7 +233,9 @@ def test_compare_tabulates_each_seed_beside_the_other_folders(tmp_path):
         ["compare", "--out", str(here), "--against", str(there), "--names", "new", "old"]
     )
     table = (here / "compare.md").read_text()
-    assert "| frames | seed 0, new | seed 0, old | D accuracy agent / expert, new, seed 0 |" in table
+    assert (
+        "| frames | seed 0, new | seed 0, old | D accuracy agent / expert, new, seed 0 |" in table
+    )
     assert "| 100 | 0.200 | 0.100 | 0.900 / 0.800 |" in table
     assert "| 150 | 0.500 |  |  |" in table and "| 200 |  | 0.700 |  |" in table
     assert "seed 1" not in table and "seed 2" not in table  # only the seeds both have

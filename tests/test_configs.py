@@ -95,10 +95,10 @@ def test_bad_values_are_refused_with_the_option_named():
         OmegaConf.to_object(_compose("lapal_sac", ["algo=gail", "sac.latent_prior_weight=0.1"]))
     with pytest.raises(ValueError, match=r"sac\.latent_prior_weight must be >= 0"):
         OmegaConf.to_object(_compose("lapal_sac", ["sac.latent_prior_weight=-1"]))
-    with pytest.raises(ValueError, match=r"sac\.expert_bc_weight is for algo=gail or mode=task_agnostic"):
-        OmegaConf.to_object(
-            _compose("lapal_sac", ["mode=task_aware", "sac.expert_bc_weight=0.1"])
-        )
+    with pytest.raises(
+        ValueError, match=r"sac\.expert_bc_weight is for algo=gail or mode=task_agnostic"
+    ):
+        OmegaConf.to_object(_compose("lapal_sac", ["mode=task_aware", "sac.expert_bc_weight=0.1"]))
     with pytest.raises(ValueError, match=r"gradient_penalty_space=env_action .* mode=task_aware"):
         OmegaConf.to_object(
             _compose("lapal_sac", ["discriminator.gradient_penalty_space=env_action"])

@@ -172,7 +172,10 @@ def test_gradient_penalty_through_the_encoder_is_the_composed_classifiers():
     cvae = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,))
     disc = Discriminator(5, 2, num_cells=(16,))
     loss = DiscriminatorLoss(
-        disc, action_encoder=cvae, train_encoder=True, gradient_penalty=2.0,
+        disc,
+        action_encoder=cvae,
+        train_encoder=True,
+        gradient_penalty=2.0,
         gradient_penalty_through_encoder=True,
     )
     data = _env_pairs(n=16)
@@ -193,7 +196,9 @@ def test_gradient_penalty_through_the_encoder_needs_a_trained_encoder():
     cvae = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,))
     with pytest.raises(ValueError, match="train_encoder=True"):
         DiscriminatorLoss(
-            Discriminator(5, 2), action_encoder=cvae, gradient_penalty=1.0,
+            Discriminator(5, 2),
+            action_encoder=cvae,
+            gradient_penalty=1.0,
             gradient_penalty_through_encoder=True,
         )
 

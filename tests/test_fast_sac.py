@@ -261,7 +261,7 @@ def test_expert_bc_moves_the_policy_to_the_expert_and_needs_expert_pairs():
 
     assert bc_error(5.0) < 0.5 * bc_error(0.0)
     _, cloning = _bc_pair(1.0)
-    with pytest.raises(KeyError, match="expert_bc_weight=1.0\\) reads expert pairs"):
+    with pytest.raises(KeyError, match=r"expert_bc_weight=1\.0\) reads expert pairs"):
         cloning(_batch())
     spec, actor, critic = _nets()
     for bad in (-1.0, float("nan")):

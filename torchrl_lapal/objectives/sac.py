@@ -526,15 +526,22 @@ class FastSACLoss(SACLoss):
         )
         if self.expert_bc_weight == 0:
             return tensors
+        expert_obs, expert_action = self._expert_batch(tensordict, "expert_bc_weight")
+        return (*tensors, expert_obs, expert_action.to(tensors[0].dtype))
+
+    def _expert_batch(self, tensordict: TensorDictBase, option: str) -> tuple[Tensor, Tensor]:
+        """The expert ``(observation, action)`` at the loss's expert keys; ``KeyError`` naming
+        ``option`` (the weight that reads them) when the batch has none."""
+        keys = self.tensor_keys
         expert_obs = tensordict.get(keys.expert_observation, None)
         expert_action = tensordict.get(keys.expert_action, None)
         if expert_obs is None or expert_action is None:
             raise KeyError(
-                f"FastSACLoss(expert_bc_weight={self.expert_bc_weight}) reads expert pairs at "
+                f"{type(self).__name__}({option}={getattr(self, option)}) reads expert pairs at "
                 f"{keys.expert_observation!r} and {keys.expert_action!r}; attach an expert batch "
-                "(ImitationStep(expert_sample=...)) or pass expert_bc_weight=0"
+                f"(ImitationStep(expert_sample=...)) or pass {option}=0"
             )
-        return (*tensors, expert_obs, expert_action.to(tensors[0].dtype))
+        return expert_obs, expert_action
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensors = self.batch_tensors(tensordict)

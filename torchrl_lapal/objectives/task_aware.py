@@ -227,14 +227,7 @@ class TaskAwareSACLoss(FastSACLoss):
         )
         if self.consistency_weight == 0:
             return (*tensors, None, None, None)
-        expert_obs = tensordict.get(keys.expert_observation, None)
-        expert_action = tensordict.get(keys.expert_action, None)
-        if expert_obs is None or expert_action is None:
-            raise KeyError(
-                f"TaskAwareSACLoss(consistency_weight={self.consistency_weight}) reads expert pairs "
-                f"at {keys.expert_observation!r} and {keys.expert_action!r}; attach an expert batch "
-                "(ImitationStep(expert_sample=...)) or pass consistency_weight=0"
-            )
+        expert_obs, expert_action = self._expert_batch(tensordict, "consistency_weight")
         with torch.no_grad():
             latent, _, _ = self.cvae.sample_latent(expert_obs, expert_action)
         return (*tensors, expert_obs, latent, expert_action.to(latent.dtype))

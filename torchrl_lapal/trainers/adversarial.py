@@ -416,7 +416,8 @@ class ImitationStep:
         expert_sample (callable, optional): returns an expert batch (``observation``,
             env ``action``) of the agent batch's size, attached under ``"expert"`` for
             losses that read expert pairs (:class:`~torchrl_lapal.objectives.TaskAwareSACLoss`'s
-            decoder consistency term). Defaults to ``None``.
+            decoder consistency term, :class:`~torchrl_lapal.objectives.FastSACLoss`'s
+            ``expert_bc_weight``). Defaults to ``None``.
         actor_delay_frames (int, optional): env frames before the policy side of SAC
             (the ``actor``, ``alpha`` and task-aware ``decoder`` groups of the SAC
             optimiser) takes its first step: until then their learning rate is 0 while
