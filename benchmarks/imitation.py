@@ -28,8 +28,8 @@ are compared at equal frames.
 ``compare --out <folder> --against <other>`` writes ``<out>/compare.md``: per evaluation,
 each seed's normalized return here beside the same seed's in the other folder (one
 algorithm each, or ``--algo``), with this folder's discriminator accuracy on agent /
-expert batches where its runs' training logs are present, and each seed's mean over the
-evaluations after frame 0 that both cover.
+expert batches where its runs' training logs are present, and each seed's mean over its
+evaluations after frame 0 in each folder, up to the earlier of the two last ones.
 Extra ``group.key=value`` arguments after ``run``'s options go to ``examples/lapal_sac.py``
 (Hydra overrides, e.g. ``discriminator.gradient_penalty=10``).
 """
@@ -363,8 +363,10 @@ def frames_label(frames: int) -> str:
     return f"{round(frames / 1000)}k" if frames >= 1000 else str(frames)
 
 
-def _one_algo(curves: list[dict], algo: str | None, folder: Path) -> dict[str, dict[int, float]]:
-    """Per seed: frames -> normalized return, of ``algo`` (the folder's only one by default)."""
+def _one_algo(
+    curves: list[dict], algo: str | None, folder: Path
+) -> tuple[str, dict[str, dict[int, float]]]:
+    """``algo`` (the folder's only one by default) and, per seed, frames -> normalized return."""
     algos = sorted({c["algo"] for c in curves})
     if algo is None:
         if len(algos) != 1:
@@ -376,7 +378,7 @@ def _one_algo(curves: list[dict], algo: str | None, folder: Path) -> dict[str, d
             seeds.setdefault(c["seed"], {})[int(c["env_frames"])] = float(c["normalized_return"])
     if not seeds:
         raise SystemExit(f"{folder} has no {algo} runs (it holds {algos})")
-    return seeds
+    return algo, seeds
 
 
 def _scalars(run: Path, name: str) -> dict[int, float]:
@@ -389,11 +391,17 @@ def _scalars(run: Path, name: str) -> dict[int, float]:
 
 
 def cmd_compare(args) -> None:
-    if (args.out / "runs").is_dir():
-        write_tidy(args.out)
-    here = read_csv(args.out / "curves.csv")
-    mine = _one_algo(here, args.algo, args.out)
-    theirs = _one_algo(read_csv(args.against / "curves.csv"), args.algo, args.against)
+    for folder in (args.out, args.against):
+        if (folder / "runs").is_dir():  # runs resumed by hand since the last `run` count
+            write_tidy(folder)
+    here, there = read_csv(args.out / "curves.csv"), read_csv(args.against / "curves.csv")
+    envs = sorted({c["env"] for c in here}), sorted({c["env"] for c in there})
+    if envs[0] != envs[1] or len(envs[0]) != 1:
+        raise SystemExit(
+            f"{args.out} holds {envs[0]}, {args.against} {envs[1]}: one env each, the same"
+        )
+    algo, mine = _one_algo(here, args.algo, args.out)
+    _, theirs = _one_algo(there, args.algo, args.against)
     seeds = sorted(set(mine) & set(theirs), key=int)
     if not seeds:
         raise SystemExit(f"no seed is in both {args.out} ({sorted(mine)}) and {args.against}")
@@ -401,15 +409,10 @@ def cmd_compare(args) -> None:
     env = here[0]["env"]
     accuracy = {}  # this folder's discriminator accuracy at evaluation frames, where logged
     for seed in seeds:
-        runs = sorted((args.out / "runs").glob(f"{env}__*__{seed}"))
-        runs = [r for r in runs if r.is_dir()]
-        if len(runs) == 1:
-            agent, expert = (
-                _scalars(runs[0], "accuracy_agent"),
-                _scalars(runs[0], "accuracy_expert"),
-            )
-            if agent:
-                accuracy[seed] = (agent, expert)
+        run = args.out / "runs" / f"{env}__{algo}__{seed}"
+        agent, expert = _scalars(run, "accuracy_agent"), _scalars(run, "accuracy_expert")
+        if agent:
+            accuracy[seed] = (agent, expert)
     header = ["frames"]
     for seed in seeds:
         header += [f"seed {seed}, {name_here}", f"seed {seed}, {name_there}"]
@@ -428,9 +431,13 @@ def cmd_compare(args) -> None:
             for curve in (mine[seed], theirs[seed]):
                 cells.append(f"{curve[frames]:.3f}" if frames in curve else "")
         for agent, expert in accuracy.values():
-            cells.append(f"{agent[frames]:.3f} / {expert[frames]:.3f}" if frames in agent else "")
+            both = frames in agent and frames in expert
+            cells.append(f"{agent[frames]:.3f} / {expert[frames]:.3f}" if both else "")
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "Mean over the evaluations after frame 0 up to the earlier of the two last ones:"]
+    lines += [
+        "",
+        "Mean over each folder's evaluations after frame 0, up to the earlier of the two last ones:",
+    ]
     for seed in seeds:
         last = min(max(mine[seed]), max(theirs[seed]))
         a = [v for f, v in mine[seed].items() if 0 < f <= last]

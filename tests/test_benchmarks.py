@@ -248,6 +248,14 @@ def test_compare_tabulates_each_seed_beside_the_other_folders(tmp_path):
     finished(other, "gail", 0, "0,0.0\n")
     with pytest.raises(SystemExit, match="pick one with --algo"):
         imitation.main(["compare", "--out", str(here), "--against", str(other)])
+    elsewhere = tmp_path / "elsewhere"
+    (elsewhere / "runs" / "F__lapal_task_aware__0").mkdir(parents=True)
+    run = elsewhere / "runs" / "F__lapal_task_aware__0"
+    summary = {"env": "F", "algo": "lapal_task_aware", "seed": 0, "wall_s": 1.0, "env_frames": 1}
+    (run / "summary.json").write_text(json.dumps(summary))
+    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n")
+    with pytest.raises(SystemExit, match="one env each, the same"):
+        imitation.main(["compare", "--out", str(here), "--against", str(elsewhere)])
 
 
 def test_largest_drop_measures_falls_below_the_running_best():

@@ -93,6 +93,8 @@ def test_gradient_penalty_through_the_encoder_is_wired_task_aware_only(demos):
     assert run.adversarial.num_updates == 1
     _, default = _build("lapal", "task_aware", demos, gradient_penalty=1.0)
     assert not default.adversarial.loss.gradient_penalty_through_encoder
+    with pytest.raises(ValueError, match="needs gradient_penalty > 0"):
+        _build("lapal", "task_aware", demos, gradient_penalty_space="env_action")
     for algo, mode in (("gail", "task_agnostic"), ("lapal", "task_agnostic")):
         with pytest.raises(ValueError, match="needs a CVAE and mode='task_aware'"):
             _build(algo, mode, demos, gradient_penalty=1.0, gradient_penalty_space="env_action")
@@ -111,6 +113,8 @@ def test_expert_bc_reads_the_expert_buffers_pairs_in_the_policys_space(demos, al
     assert 0 < float(out["expert_bc_mse"]) < 4  # actions in a [-1, 1]-scaled box
     with pytest.raises(ValueError, match="expert_bc_weight is for GAIL and task-agnostic"):
         _build("lapal", "task_aware", demos, expert_bc_weight=0.5)
+    with pytest.raises(ValueError, match="env_reward=True is the oracle"):
+        _build(algo, "task_agnostic", demos, expert_bc_weight=0.5, env_reward=True)
 
 
 def test_state_dict_round_trip_restores_every_piece(demos):

@@ -101,7 +101,23 @@ def test_bad_values_are_refused_with_the_option_named():
         OmegaConf.to_object(_compose("lapal_sac", ["mode=task_aware", "sac.expert_bc_weight=0.1"]))
     with pytest.raises(ValueError, match=r"gradient_penalty_space=env_action .* mode=task_aware"):
         OmegaConf.to_object(
-            _compose("lapal_sac", ["discriminator.gradient_penalty_space=env_action"])
+            _compose(
+                "lapal_sac",
+                [
+                    "discriminator.gradient_penalty=1",
+                    "discriminator.gradient_penalty_space=env_action",
+                ],
+            )
+        )
+    with pytest.raises(ValueError, match=r"env_action needs discriminator\.gradient_penalty > 0"):
+        OmegaConf.to_object(
+            _compose(
+                "lapal_sac", ["mode=task_aware", "discriminator.gradient_penalty_space=env_action"]
+            )
+        )
+    with pytest.raises(ValueError, match=r"sac\.env_reward=true is the oracle"):
+        OmegaConf.to_object(
+            _compose("lapal_sac", ["sac.env_reward=true", "sac.expert_bc_weight=0.1"])
         )
     with pytest.raises(ValueError, match=r"discriminator\.gradient_penalty_space must be one of"):
         OmegaConf.to_object(_compose("lapal_sac", ["discriminator.gradient_penalty_space=latent"]))

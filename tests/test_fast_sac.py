@@ -328,6 +328,31 @@ def test_updater_paths_agree_and_relabel_inside_the_step(n):
         assert float(a["step"]) == float(b["step"]) == 5
 
 
+def test_expert_bc_compiled_step_matches_eager():
+    """The compiled SAC step reads the expert pairs and reports expert_bc_mse as eager does."""
+    batch = _with_expert(_batch())
+    _, cloning = _bc_pair(1.0)
+    steps = [
+        SACUpdater(cloning, lr=1e-3, tau=0.05),
+        SACUpdater(copy.deepcopy(cloning), lr=1e-3, tau=0.05, compile=True),
+    ]
+    outs = []
+    for step in steps:
+        torch.manual_seed(3)
+        for _ in range(3):
+            out = step(batch.clone())
+        outs.append(out)
+    assert steps[1].compiled
+    assert set(outs[0].keys()) == set(outs[1].keys()) >= {"expert_bc_mse", "loss_actor"}
+    torch.testing.assert_close(
+        outs[1]["expert_bc_mse"], outs[0]["expert_bc_mse"], rtol=1e-4, atol=1e-6
+    )
+    for key, value in steps[0].loss.state_dict().items():
+        torch.testing.assert_close(
+            steps[1].loss.state_dict()[key], value, rtol=1e-4, atol=1e-5, msg=key
+        )
+
+
 def test_per_group_learning_rates():
     _, fast = _pair()
     step = SACUpdater(fast, lr={"actor": 0.0, "critic": 1e-3, "alpha": 0.0})

@@ -33,8 +33,8 @@ class DiscriminatorLoss(LossModule):
     LAPAL) :math:`\hat u` interpolates the *env* pairs :math:`(s, a)` and
     :math:`x = D(\hat s, g(\hat s, \hat a))`, so the penalty's gradient reaches the
     encoder too: it bounds how sharply the composed classifier :math:`D \circ g`
-    changes in the env's action space, which the encoder could otherwise sharpen
-    while :math:`D` alone stays smooth.
+    changes over the env's (state, action) pairs, which the encoder could otherwise
+    sharpen while :math:`D` alone stays smooth.
 
     With ``action_encoder`` (LAPAL) the loss reads *env* actions and encodes both
     expert and agent pairs with the same encoder :math:`\bar a = g(s, a)` before

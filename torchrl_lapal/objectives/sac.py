@@ -216,8 +216,10 @@ class FastSACLoss(SACLoss):
         self.latent_prior_weight = float(latent_prior_weight)
         #: Weight of behaviour cloning on the expert pairs (module docstring); 0: none.
         self.expert_bc_weight = float(expert_bc_weight)
-        if self.expert_bc_weight > 0:
-            self.output_names = (*type(self).output_names, "expert_bc_mse")
+        if self.expert_bc_weight > 0:  # right after FastSACLoss's own outputs, as computed
+            base = len(FastSACLoss.output_names)
+            names = type(self).output_names
+            self.output_names = (*names[:base], "expert_bc_mse", *names[base:])
         self.target_entropy  # noqa: B018 - SACLoss creates this buffer lazily; not inside a transform
         if not self._defer_build:  # subclasses that add networks build once those exist
             self._build_program()

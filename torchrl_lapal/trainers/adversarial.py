@@ -414,7 +414,8 @@ class ImitationStep:
         adversarial (AdversarialRewardUpdater, optional): discriminator schedule and
             relabelling; ``None`` trains on the batch's own reward (oracle runs).
         expert_sample (callable, optional): returns an expert batch (``observation``,
-            env ``action``) of the agent batch's size, attached under ``"expert"`` for
+            ``action``: the env action, or the frozen encoder's latent in task-agnostic
+            LAPAL) of the agent batch's size, attached under ``"expert"`` for
             losses that read expert pairs (:class:`~torchrl_lapal.objectives.TaskAwareSACLoss`'s
             decoder consistency term, :class:`~torchrl_lapal.objectives.FastSACLoss`'s
             ``expert_bc_weight``). Defaults to ``None``.

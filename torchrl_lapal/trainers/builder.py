@@ -139,14 +139,17 @@ def check_mode(mode: str) -> str:
 PENALTY_SPACES = ("input", "env_action")
 
 
-def check_penalty_space(space: str, train_encoder: bool) -> bool:
-    """Whether the gradient penalty runs through the encoder (``space="env_action"``).
+def check_penalty_space(space: str, penalty: float, train_encoder: bool) -> bool:
+    """Whether the gradient penalty (of weight ``penalty``) runs through the encoder
+    (``space="env_action"``).
 
     Raises ``ValueError`` for a space not in :data:`PENALTY_SPACES`, or for
-    ``"env_action"`` without a trained encoder (task-aware LAPAL).
+    ``"env_action"`` without a penalty or without a trained encoder (task-aware LAPAL).
     """
     if space not in PENALTY_SPACES:
         raise ValueError(f"gradient_penalty_space must be one of {PENALTY_SPACES}, got {space!r}")
+    if space == "env_action" and not penalty:
+        raise ValueError("gradient_penalty_space='env_action' needs gradient_penalty > 0")
     if space == "env_action" and not train_encoder:
         raise ValueError(
             "gradient_penalty_space='env_action' penalises through the trained encoder: "
@@ -264,7 +267,9 @@ def make_adversarial_updater(
         action_encoder=None if frozen else cvae,
         train_encoder=train_encoder,
         gradient_penalty=gradient_penalty,
-        gradient_penalty_through_encoder=check_penalty_space(gradient_penalty_space, train_encoder),
+        gradient_penalty_through_encoder=check_penalty_space(
+            gradient_penalty_space, gradient_penalty, train_encoder
+        ),
         consistency_weight=consistency_weight if train_encoder else 0.0,
         consistency_beta=consistency_beta,
     )
@@ -637,6 +642,11 @@ def build_imitation(
         raise ValueError(
             f"latent_prior_weight pulls a latent policy towards the CVAE's prior; "
             f"{algorithm.label} has no latent space"
+        )
+    if expert_bc_weight and env_reward:
+        raise ValueError(
+            "expert_bc_weight clones the demonstrations; env_reward=True is the oracle "
+            "trained on the env's reward alone"
         )
     if expert_bc_weight and algorithm.trains_cvae:
         raise ValueError(

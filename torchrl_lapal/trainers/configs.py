@@ -485,6 +485,17 @@ class LapalSACConfig(_Checks):
                 "sac.expert_bc_weight is for algo=gail or mode=task_agnostic (task-aware LAPAL's "
                 "decoder has its consistency term instead)"
             )
+        if self.sac.expert_bc_weight and self.sac.env_reward:
+            raise ValueError(
+                "sac.expert_bc_weight clones the demonstrations; sac.env_reward=true is the "
+                "oracle trained on the env's reward alone"
+            )
+        disc = self.discriminator
+        if disc.gradient_penalty_space == "env_action" and not disc.gradient_penalty:
+            raise ValueError(
+                "discriminator.gradient_penalty_space=env_action needs "
+                "discriminator.gradient_penalty > 0"
+            )
         if self.discriminator.gradient_penalty_space == "env_action" and not (
             self.algo == "lapal" and self.mode == "task_aware"
         ):
