@@ -452,7 +452,13 @@ class FastSACLoss(SACLoss):
             prior = 0.5 * policy_action.pow(2).sum(-1).mean()
             loss_actor = loss_actor + self.latent_prior_weight * q_pi.detach().abs().mean() * prior
         loss_alpha = (-log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-        out = (loss_actor, loss_qvalue, loss_alpha, alpha, -log_prob.detach().mean())
+        out: tuple[Tensor, ...] = (
+            loss_actor,
+            loss_qvalue,
+            loss_alpha,
+            alpha,
+            -log_prob.detach().mean(),
+        )
         if self.expert_bc_weight > 0 and expert is not None:
             expert_obs, expert_action = expert
             mode, _ = self.sample_action(actor_params, expert_obs, torch.zeros_like(expert_action))
