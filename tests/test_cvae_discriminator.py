@@ -137,7 +137,8 @@ def _env_pairs(n=64, obs_dim=5, act_dim=3):
     )
 
 
-def _penalty_grads(through_encoder: bool):
+def _task_aware_penalty(weight: float, through_encoder: bool):
+    """``(cvae, discriminator, loss)``: a task-aware discriminator loss with a gradient penalty."""
     torch.manual_seed(1)
     cvae = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,))
     disc = Discriminator(5, 2, num_cells=(16,))
@@ -145,9 +146,14 @@ def _penalty_grads(through_encoder: bool):
         disc,
         action_encoder=cvae,
         train_encoder=True,
-        gradient_penalty=10.0,
+        gradient_penalty=weight,
         gradient_penalty_through_encoder=through_encoder,
     )
+    return cvae, disc, loss
+
+
+def _penalty_grads(through_encoder: bool):
+    cvae, disc, loss = _task_aware_penalty(10.0, through_encoder)
     torch.manual_seed(2)  # the same interpolation weights for both spaces
     penalty = loss(_env_pairs())["loss_gradient_penalty"]
     penalty.backward()
@@ -168,16 +174,7 @@ def test_gradient_penalty_through_the_encoder_reaches_it():
 
 def test_gradient_penalty_through_the_encoder_is_the_composed_classifiers():
     """Its value is (|grad_u D(s, g(s, a))| - 1)^2 on env pairs u mixed as the loss mixes them."""
-    torch.manual_seed(1)
-    cvae = ActionCVAE(5, 3, latent_dim=2, num_cells=(16,))
-    disc = Discriminator(5, 2, num_cells=(16,))
-    loss = DiscriminatorLoss(
-        disc,
-        action_encoder=cvae,
-        train_encoder=True,
-        gradient_penalty=2.0,
-        gradient_penalty_through_encoder=True,
-    )
+    cvae, disc, loss = _task_aware_penalty(2.0, True)
     data = _env_pairs(n=16)
     torch.manual_seed(3)
     got = loss(data)["loss_gradient_penalty"]

@@ -96,21 +96,21 @@ def test_each_loss_term_reaches_only_its_parameters():
             assert touched == (name == owner), (term, name)
 
 
-def _prior_pair(weight, alpha_init=0.3):
-    """Two FastSACLosses with identical parameters, without and with the latent prior."""
+def _plain_and_with(alpha_init=0.3, **option):
+    """Two FastSACLosses with identical parameters, without and with ``option``."""
     spec, actor, critic = _nets()
     kw = {"action_spec": spec, "alpha_init": alpha_init}
     plain = FastSACLoss(actor, critic, **kw)
-    pulled = FastSACLoss(*_nets()[1:], **kw, latent_prior_weight=weight)
-    for loss in (plain, pulled):
+    changed = FastSACLoss(*_nets()[1:], **kw, **option)
+    for loss in (plain, changed):
         loss.make_value_estimator(gamma=0.9)
-    pulled.load_state_dict(plain.state_dict())
-    return plain, pulled
+    changed.load_state_dict(plain.state_dict())
+    return plain, changed
 
 
 def test_latent_prior_adds_its_term_to_the_actor_loss_only():
     weight = 0.7
-    plain, pulled = _prior_pair(weight)
+    plain, pulled = _plain_and_with(latent_prior_weight=weight)
     tensors = plain.batch_tensors(_batch())
     next_noise, noise = plain.draw_noise(tensors[0])
     outs = [
@@ -135,7 +135,7 @@ def test_latent_prior_pulls_the_policy_towards_the_prior_centre():
 
     def mean_abs_action(weight):
         torch.manual_seed(3)
-        _, loss = _prior_pair(weight, alpha_init=1e-4)  # next to no entropy bonus
+        _, loss = _plain_and_with(1e-4, latent_prior_weight=weight)  # next to no entropy bonus
         actor = loss.parameter_groups()["actor"]
         with torch.no_grad():  # start in a corner of the box: tanh(1.5) = 0.91
             actor[-1][:ACT] += 1.5  # the last layer's bias, loc half
@@ -194,18 +194,6 @@ def test_latent_prior_in_task_aware_reads_the_latent_and_moves_only_the_actor():
     assert any(not torch.allclose(a, b) for a, b in zip(grads[0][:n_actor], grads[1][:n_actor]))
 
 
-def _bc_pair(weight, alpha_init=0.3):
-    """Two FastSACLosses with identical parameters, without and with expert behaviour cloning."""
-    spec, actor, critic = _nets()
-    kw = {"action_spec": spec, "alpha_init": alpha_init}
-    plain = FastSACLoss(actor, critic, **kw)
-    cloning = FastSACLoss(*_nets()[1:], **kw, expert_bc_weight=weight)
-    for loss in (plain, cloning):
-        loss.make_value_estimator(gamma=0.9)
-    cloning.load_state_dict(plain.state_dict())
-    return plain, cloning
-
-
 def _with_expert(batch, n=B):
     batch = batch.clone()
     batch["expert"] = TensorDict(
@@ -216,7 +204,7 @@ def _with_expert(batch, n=B):
 
 def test_expert_bc_adds_its_term_to_the_actor_loss_only():
     weight = 0.7
-    plain, cloning = _bc_pair(weight)
+    plain, cloning = _plain_and_with(expert_bc_weight=weight)
     batch = _with_expert(_batch())
     assert "expert_bc_mse" in cloning.output_names and "expert_bc_mse" not in plain.output_names
     tensors = cloning.batch_tensors(batch)
@@ -247,7 +235,7 @@ def test_expert_bc_moves_the_policy_to_the_expert_and_needs_expert_pairs():
 
     def bc_error(weight):
         torch.manual_seed(3)
-        plain, cloning = _bc_pair(weight, alpha_init=1e-4)
+        plain, cloning = _plain_and_with(1e-4, expert_bc_weight=weight)
         loss = cloning if weight > 0 else plain  # plain: the same start, without the term
         actor = loss.parameter_groups()["actor"]
         opt = torch.optim.Adam(actor, lr=1e-2)
@@ -260,7 +248,7 @@ def test_expert_bc_moves_the_policy_to_the_expert_and_needs_expert_pairs():
             return float((loc.tanh() - batch["expert", "action"]).pow(2).mean())
 
     assert bc_error(5.0) < 0.5 * bc_error(0.0)
-    _, cloning = _bc_pair(1.0)
+    _, cloning = _plain_and_with(expert_bc_weight=1.0)
     with pytest.raises(KeyError, match=r"expert_bc_weight=1\.0\) reads expert pairs"):
         cloning(_batch())
     spec, actor, critic = _nets()
@@ -331,7 +319,7 @@ def test_updater_paths_agree_and_relabel_inside_the_step(n):
 def test_expert_bc_compiled_step_matches_eager():
     """The compiled SAC step reads the expert pairs and reports expert_bc_mse as eager does."""
     batch = _with_expert(_batch())
-    _, cloning = _bc_pair(1.0)
+    _, cloning = _plain_and_with(expert_bc_weight=1.0)
     steps = [
         SACUpdater(cloning, lr=1e-3, tau=0.05),
         SACUpdater(copy.deepcopy(cloning), lr=1e-3, tau=0.05, compile=True),
