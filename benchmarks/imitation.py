@@ -16,7 +16,7 @@ agent that knows the reward) and ``lapal_env_reward`` (SAC on the frozen CVAE's 
 actions: what the latent action space allows). They are drawn dashed.
 ``run`` writes ``<out>/runs/<env>__<algo>__<seed>/`` (the example's run folders) and
 the tidy ``<out>/results.csv`` (one row per finished run: its ``summary.json``) and
-``<out>/curves.csv`` (one row per evaluation: env, algo, seed, env_frames,
+``<out>/curves.csv`` (one row per evaluation, unfinished runs' included: env, algo, seed, env_frames,
 return_mean, return_std, normalized_return). ``report`` rewrites those two CSVs from
 ``<out>/runs`` where it exists (a run resumed by hand counts), reads them
 and writes ``<out>/curves.png`` and ``<out>/table.md``; at each budget a run counts
@@ -140,25 +140,59 @@ def renormalized(row: dict) -> str:
     return f"{(ret - rand) / (expert - rand):.6f}"
 
 
+def _run_curve(run: Path, env: str, algo: str, seed) -> list[dict]:
+    """A run folder's ``eval.csv`` as curves.csv rows (normalized return recomputed)."""
+    with open(run / "eval.csv") as f:
+        return [
+            {"env": env, "algo": algo, "seed": seed, **r, "normalized_return": renormalized(r)}
+            for r in csv.DictReader(f)
+        ]
+
+
+def _algo_of(run: Path, default: str) -> str:
+    parts = run.name.split("__")  # the harness names runs <env>__<algo>__<seed>
+    return parts[1] if len(parts) == 3 else default
+
+
 def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
-    """``results.csv`` and ``curves.csv`` from the finished runs under ``<out>/runs``."""
+    """``results.csv`` and ``curves.csv`` from the runs under ``<out>/runs``.
+
+    A finished run (its ``summary.json``) gives a results row and its curve; an unfinished
+    one (an ``eval.csv`` and ``config.json`` but no summary: running, stopped by hand or
+    crashed) gives its curve alone, so it can be drawn and compared up to where it got.
+    """
     results, curves = [], []
     for summary in sorted((out / "runs").glob("*/summary.json")):
         row = {**json.loads(summary.read_text()), "run": summary.parent.name}
         # A resumed run's summary has the last session's wall_s and the whole run's total.
         row["wall_s"] = row.get("total_wall_s", row["wall_s"])
-        parts = summary.parent.name.split("__")  # the harness names runs <env>__<algo>__<seed>
-        if len(parts) == 3:
-            row["algo"] = parts[1]
+        row["algo"] = _algo_of(summary.parent, row.get("algo", ""))
         results.append(row)
-        eval_csv = summary.parent / "eval.csv"
-        if not eval_csv.is_file():  # a summary alone: no curve to draw
+        if not (summary.parent / "eval.csv").is_file():  # a summary alone: no curve to draw
             print(f"warning: {summary.parent} has a summary.json but no eval.csv", file=sys.stderr)
             continue
-        with open(eval_csv) as f:
-            for r in csv.DictReader(f):
-                r = {**r, "normalized_return": renormalized(r)}
-                curves.append({"env": row["env"], "algo": row["algo"], "seed": row["seed"], **r})
+        curves += _run_curve(summary.parent, row["env"], row["algo"], row["seed"])
+    for eval_csv in sorted((out / "runs").glob("*/eval.csv")):
+        run = eval_csv.parent
+        if (run / "summary.json").is_file():
+            continue
+        try:
+            config = json.loads((run / "config.json").read_text())
+            env, seed = config["env"]["name"], config["seed"]
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            print(
+                f"warning: {run} has no summary.json and no readable config.json ({err}): left out",
+                file=sys.stderr,
+            )
+            continue
+        curve = _run_curve(run, env, _algo_of(run, config.get("algo", "")), seed)
+        if curve:
+            print(
+                f"note: {run.name} is unfinished (no summary.json): its curve up to "
+                f"{curve[-1]['env_frames']} frames joins curves.csv, not results.csv",
+                file=sys.stderr,
+            )
+        curves += curve
     for name, rows, keys in (
         ("results.csv", results, RESULT_KEYS),
         ("curves.csv", curves, list(curves[0]) if curves else []),

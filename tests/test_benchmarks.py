@@ -130,6 +130,32 @@ def test_tidy_results_count_a_resumed_runs_whole_wall_time(tmp_path):
     assert len(results) == 2 and [c["algo"] for c in curves] == ["lapal"]
 
 
+def test_tidy_curves_include_unfinished_runs_but_not_their_results(tmp_path, capsys):
+    """A run stopped by hand (eval.csv, config.json, no summary) is drawn, not tabulated."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from imitation import write_tidy
+
+    done, stopped, bare = (
+        tmp_path / "runs" / f"E__{a}__{s}" for a, s in (("lapal", 0), ("lapal", 1), ("gail", 0))
+    )
+    for run in (done, stopped, bare):
+        run.mkdir(parents=True)
+        (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.5\n")
+    (done / "summary.json").write_text(json.dumps({"env": "E", "seed": 0, "wall_s": 1.0}))
+    (stopped / "config.json").write_text(json.dumps({"env": {"name": "E"}, "seed": 1}))
+    results, curves = write_tidy(tmp_path)
+    assert [r["run"] for r in results] == ["E__lapal__0"]
+    assert sorted((c["algo"], c["seed"], c["env_frames"]) for c in curves) == [
+        ("lapal", 0, "0"),
+        ("lapal", 0, "100"),
+        ("lapal", 1, "0"),
+        ("lapal", 1, "100"),
+    ]
+    err = capsys.readouterr().err
+    assert "E__lapal__1 is unfinished" in err and "up to 100 frames" in err
+    assert "E__gail__0 has no summary.json and no readable config.json" in err
+
+
 def test_tidy_curves_recompute_the_normalized_return_from_the_returns(tmp_path):
     """eval.csv rounds to 4 decimals; the tables' 3 come from the returns, not from that."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
