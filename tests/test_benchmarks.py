@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -9,7 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from test_examples import TINY, _run
+from test_examples import TINY, _run, _script
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -154,6 +155,35 @@ def test_tidy_curves_include_unfinished_runs_but_not_their_results(tmp_path, cap
     err = capsys.readouterr().err
     assert "E__lapal__1 is unfinished" in err and "up to 100 frames" in err
     assert "E__gail__0 has no summary.json and no readable config.json" in err
+
+
+def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path):
+    """``benchmarks/reevaluate.py``: at the run's evaluation seed it reproduces eval.csv."""
+    name = "ArmReach-4__lapal__0"
+    proc = _script(*TINY, f"run.dir={tmp_path / 'runs'}", f"run.name={name}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import reevaluate
+
+    run = tmp_path / "runs" / name
+    summary = json.loads((run / "summary.json").read_text())
+    best = json.loads((run / "best_policy.json").read_text())
+    own = {s: reevaluate.reevaluate_run(run, s, 4, seed_offset=2000) for s in ("final", "best")}
+    assert own["final"]["frames"] == summary["env_frames"] == 512
+    assert own["final"]["normalized_return"] == pytest.approx(
+        summary["normalized_return"], abs=1e-4
+    )
+    assert own["best"]["frames"] == best["frames"]
+    assert own["best"]["normalized_return"] == pytest.approx(best["normalized_return"], abs=1e-4)
+    reevaluate.main(["--out", str(tmp_path), "--episodes", "8", "--snapshots", "final"])
+    rows = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
+    assert [(r["run"], r["snapshot"], r["episodes"]) for r in rows] == [(name, "final", "8")]
+    fresh = reevaluate.reevaluate_run(run, "final", 4)  # the default seed offset: new episodes
+    assert fresh["normalized_return"] != pytest.approx(own["final"]["normalized_return"])
+    assert "| ArmReach-4__lapal__0 | final | 512 |" in (tmp_path / "reevaluate.md").read_text()
+    (run / "best_policy.pt").unlink()
+    with pytest.raises(FileNotFoundError, match=r"no best_policy\.pt"):
+        reevaluate.reevaluate_run(run, "best", 4)
 
 
 def test_tidy_curves_recompute_the_normalized_return_from_the_returns(tmp_path):
