@@ -13,7 +13,9 @@ biased upwards. This script loads each finished run's final policy (``policy.*``
 (``best_policy.*``, ``best_cvae.*``), runs ``--episodes`` deterministic episodes on env
 seeds none of the run's evaluations used (the run's seed + 3000; ``--seed-offset 2000``
 replays the run's own evaluation episodes), normalizes them with the
-run's own expert and random references (``summary.json``) and writes
+run's own expert and random references (``summary.json``), and also against the run's
+expert run on the same episodes (its references come from a few episodes too; skipped
+with ``--no-expert``), and writes
 ``<out>/reevaluate.csv`` and ``<out>/reevaluate.md``: per run and snapshot, the
 in-training number beside the re-evaluated mean ± its standard error.
 """
@@ -34,7 +36,7 @@ from torchrl.envs import TransformedEnv
 
 from torchrl_lapal.data import load_cvae, load_policy
 from torchrl_lapal.envs import LatentActionTransform, is_arm_reach, make_base_env, make_success_fn
-from torchrl_lapal.trainers import evaluate_episodes
+from torchrl_lapal.trainers import evaluate_episodes, make_expert_policy
 
 SNAPSHOTS = {"final": "", "best": "best_"}
 FIELDS = [
@@ -47,6 +49,9 @@ FIELDS = [
     "return_se",
     "normalized_return",
     "normalized_se",
+    "expert_same_episodes",
+    "normalized_same_expert",
+    "same_expert_se",
     "success_rate",
     "wall_s",
 ]
@@ -60,45 +65,83 @@ def _snapshot_frames(run: Path, prefix: str, summary: dict) -> tuple[int, float]
     return int(summary["env_frames"]), float(summary["normalized_return"])
 
 
-def reevaluate_run(run: Path, snapshot: str, episodes: int, seed_offset: int = 3000) -> dict:
+def _normalize(mean: float, se: float, expert: float, rand: float) -> tuple[float, float]:
+    """A return and its standard error in units of ``expert - rand`` (4 decimals)."""
+    scale = expert - rand
+    return round((mean - rand) / scale, 4), round(se / abs(scale), 4)
+
+
+def _base_env(config: dict, episodes: int, seed_offset: int):
+    name = config["env"]["name"]
+    return make_base_env(
+        name,
+        num_envs=episodes if is_arm_reach(name) else 1,  # ArmReach: one batched env
+        seed=int(config["seed"]) + seed_offset,
+        num_joints=config["env"].get("num_joints"),
+        env_kwargs=dict(config["env"].get("kwargs") or {}),
+    )
+
+
+def _episodes(env, policy, config: dict, episodes: int, seed_offset: int):
+    return evaluate_episodes(
+        env,
+        policy,
+        num_episodes=episodes,
+        max_steps=int(config["env"]["max_episode_steps"]),
+        success_fn=make_success_fn(config["env"]["name"]),
+        seed=int(config["seed"]) + seed_offset,
+    )
+
+
+def expert_on_episodes(run: Path, episodes: int, seed_offset: int = 3000) -> float:
+    """The run's expert's mean return over the episodes :func:`reevaluate_run` draws.
+
+    The expert as the run measured its reference: the demonstrator (``demos.noise`` on
+    ArmReach; MuJoCo and robosuite experts act deterministically).
+    """
+    config = json.loads((run / "config.json").read_text())
+    env = _base_env(config, episodes, seed_offset)
+    expert = make_expert_policy(
+        config["env"]["name"],
+        env,
+        config["env"].get("expert_path"),
+        noise_std=float(config.get("demos", {}).get("noise", 0.0)),  # ArmReach: the demonstrator
+        env_kwargs=dict(config["env"].get("kwargs") or {}),
+    )
+    return _episodes(env, expert, config, episodes, seed_offset).mean
+
+
+def reevaluate_run(
+    run: Path,
+    snapshot: str,
+    episodes: int,
+    seed_offset: int = 3000,
+    expert_return: float | None = None,
+) -> dict:
     """One snapshot of one finished run, ``episodes`` deterministic episodes.
 
     The env is seeded with the run's seed + ``seed_offset``: 3000 draws episodes none of
     the run's evaluations saw; 2000 replays its own evaluation episodes (those of a run
     with ``eval.same_episodes=true``), which reproduces its in-training numbers.
+    ``normalized_return`` uses the run's own expert and random references;
+    ``expert_return`` (the expert on these same episodes, :func:`expert_on_episodes`),
+    where given, also gives ``normalized_same_expert`` against it.
     """
     summary = json.loads((run / "summary.json").read_text())
     config = json.loads((run / "config.json").read_text())
     prefix = SNAPSHOTS[snapshot]
     if not (run / f"{prefix}policy.pt").is_file():
         raise FileNotFoundError(f"{run} has no {prefix}policy.pt to re-evaluate")
-    env_name, seed = config["env"]["name"], int(config["seed"])
-    batched = is_arm_reach(env_name)
-    env = make_base_env(
-        env_name,
-        num_envs=episodes if batched else 1,
-        seed=seed + seed_offset,
-        num_joints=config["env"].get("num_joints"),
-        env_kwargs=dict(config["env"].get("kwargs") or {}),
-    )
+    env = _base_env(config, episodes, seed_offset)
     cvae_file = run / f"{prefix}cvae.pt"
     if cvae_file.is_file():  # LAPAL: the policy acts in the latent space of this CVAE
         env = TransformedEnv(env, LatentActionTransform(load_cvae(cvae_file)))
-    policy = load_policy(run / f"{prefix}policy")
     t0 = time.time()
-    stats = evaluate_episodes(
-        env,
-        policy,
-        num_episodes=episodes,
-        max_steps=int(config["env"]["max_episode_steps"]),
-        success_fn=make_success_fn(env_name),
-        seed=seed + seed_offset,
-    )
-    expert, rand = float(summary["expert_return"]), float(summary["random_return"])
-    scale = expert - rand
+    stats = _episodes(env, load_policy(run / f"{prefix}policy"), config, episodes, seed_offset)
+    rand = float(summary["random_return"])
     se = stats.std / math.sqrt(episodes - 1)  # the sample std over sqrt(n): std is over n
     frames, in_training = _snapshot_frames(run, prefix, summary)
-    return {
+    row = {
         "run": run.name,
         "snapshot": snapshot,
         "frames": frames,
@@ -106,11 +149,18 @@ def reevaluate_run(run: Path, snapshot: str, episodes: int, seed_offset: int = 3
         "episodes": episodes,
         "return_mean": round(stats.mean, 2),
         "return_se": round(se, 2),
-        "normalized_return": round((stats.mean - rand) / scale, 4),
-        "normalized_se": round(se / abs(scale), 4),
         "success_rate": stats.success_rate,
         "wall_s": round(time.time() - t0, 1),
     }
+    row["normalized_return"], row["normalized_se"] = _normalize(
+        stats.mean, se, float(summary["expert_return"]), rand
+    )
+    if expert_return is not None:
+        row["expert_same_episodes"] = round(expert_return, 2)
+        row["normalized_same_expert"], row["same_expert_se"] = _normalize(
+            stats.mean, se, expert_return, rand
+        )
+    return row
 
 
 def write_table(out: Path, rows: list[dict], command: str, seed_offset: int = 3000) -> str:
@@ -119,29 +169,42 @@ def write_table(out: Path, rows: list[dict], command: str, seed_offset: int = 30
         if seed_offset != 2000
         else "of the runs' own evaluations"
     )
+    same = all("normalized_same_expert" in r for r in rows)
     lines = [
         f"Command: `{command}`",
         "",
-        "Normalized return (expert = 1, random = 0, the run's own references), each run's "
-        "saved snapshots: in training (the run's evaluation that saved it) and re-evaluated "
-        f"over {rows[0]['episodes']} deterministic episodes (mean ± standard error) on env "
-        f"seeds {seed_note}.",
+        "Normalized return (expert = 1, random = 0), each run's saved snapshots: in training "
+        "(the run's evaluation that saved it, against the run's own expert and random "
+        "references) and re-evaluated over "
+        f"{rows[0]['episodes']} deterministic episodes on env seeds {seed_note} (mean ± "
+        "standard error), against the run's references"
+        + (", and against the expert's mean return on those same episodes." if same else "."),
         "",
-        "| run | snapshot | frames | in training | re-evaluated |",
-        "|---|---|---|---|---|",
+        "| run | snapshot | frames | in training | re-evaluated |"
+        + (" expert on these episodes | re-evaluated, against it |" if same else ""),
+        "|---|---|---|---|---|" + ("---|---|" if same else ""),
     ]
     for r in rows:
-        lines.append(
+        line = (
             f"| {r['run']} | {r['snapshot']} | {r['frames']:,} | {r['in_training']:.3f} | "
             f"{r['normalized_return']:.3f} ± {r['normalized_se']:.3f} |"
         )
-    finals = [r["normalized_return"] for r in rows if r["snapshot"] == "final"]
+        if same:
+            line += (
+                f" {r['expert_same_episodes']:.1f} | "
+                f"{r['normalized_same_expert']:.3f} ± {r['same_expert_se']:.3f} |"
+            )
+        lines.append(line)
+    key = "normalized_same_expert" if same else "normalized_return"
+    finals = [r[key] for r in rows if r["snapshot"] == "final"]
     if len(finals) > 1:
         mean = sum(finals) / len(finals)
         std = math.sqrt(sum((f - mean) ** 2 for f in finals) / len(finals))
+        against = "the expert on the same episodes" if same else "the runs' references"
         lines += [
             "",
-            f"Final snapshots, re-evaluated: {mean:.3f} ± {std:.3f} over {len(finals)} runs (mean ± std).",
+            f"Final snapshots, re-evaluated against {against}: {mean:.3f} ± {std:.3f} over "
+            f"{len(finals)} runs (mean ± std over runs).",
         ]
     text = "\n".join(lines) + "\n"
     (out / "reevaluate.md").write_text(text)
@@ -163,6 +226,11 @@ def main(argv: list[str] | None = None) -> None:
         default=3000,
         help="env seed = run seed + this; 2000 replays the run's own evaluation episodes",
     )
+    parser.add_argument(
+        "--no-expert",
+        action="store_true",
+        help="skip running the expert on the same episodes (normalize by the run's references)",
+    )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
     if args.episodes < 2:
@@ -173,12 +241,15 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(args.threads)
     rows = []
     for run in runs:
-        for snapshot in args.snapshots:
-            try:
-                row = reevaluate_run(run, snapshot, args.episodes, args.seed_offset)
-            except FileNotFoundError as err:  # weights not kept (only the CSVs committed)
-                print(f"skipped: {err}", file=sys.stderr)
-                continue
+        todo = [s for s in args.snapshots if (run / f"{SNAPSHOTS[s]}policy.pt").is_file()]
+        for snapshot in sorted(set(args.snapshots) - set(todo)):
+            print(f"skipped: {run} has no {SNAPSHOTS[snapshot]}policy.pt", file=sys.stderr)
+        expert = None
+        if todo and not args.no_expert:
+            expert = expert_on_episodes(run, args.episodes, args.seed_offset)
+            print(f"{run.name} expert: {expert:.1f} over {args.episodes} episodes", flush=True)
+        for snapshot in todo:
+            row = reevaluate_run(run, snapshot, args.episodes, args.seed_offset, expert)
             print(
                 f"{run.name} {snapshot} ({row['frames']} frames): in training "
                 f"{row['in_training']:.3f}, re-evaluated {row['normalized_return']:.3f} ± "

@@ -160,7 +160,8 @@ def test_tidy_curves_include_unfinished_runs_but_not_their_results(tmp_path, cap
 def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path):
     """``benchmarks/reevaluate.py``: at the run's evaluation seed it reproduces eval.csv."""
     name = "ArmReach-4__lapal__0"
-    proc = _script(*TINY, f"run.dir={tmp_path / 'runs'}", f"run.name={name}")
+    # demos.noise=0: a deterministic demonstrator, so its reference return can be replayed
+    proc = _script(*TINY, "demos.noise=0", f"run.dir={tmp_path / 'runs'}", f"run.name={name}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import reevaluate
@@ -175,9 +176,14 @@ def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path
     )
     assert own["best"]["frames"] == best["frames"]
     assert own["best"]["normalized_return"] == pytest.approx(best["normalized_return"], abs=1e-4)
+    expert = reevaluate.expert_on_episodes(run, 4, seed_offset=2000)  # the run's reference
+    assert expert == pytest.approx(summary["expert_return"], rel=1e-5)
     reevaluate.main(["--out", str(tmp_path), "--episodes", "8", "--snapshots", "final"])
     rows = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
     assert [(r["run"], r["snapshot"], r["episodes"]) for r in rows] == [(name, "final", "8")]
+    expert8, rand = float(rows[0]["expert_same_episodes"]), summary["random_return"]
+    against = (float(rows[0]["return_mean"]) - rand) / (expert8 - rand)
+    assert float(rows[0]["normalized_same_expert"]) == pytest.approx(against, abs=1e-3)
     fresh = reevaluate.reevaluate_run(run, "final", 4)  # the default seed offset: new episodes
     assert fresh["normalized_return"] != pytest.approx(own["final"]["normalized_return"])
     assert "| ArmReach-4__lapal__0 | final | 512 |" in (tmp_path / "reevaluate.md").read_text()
