@@ -140,13 +140,30 @@ def renormalized(row: dict) -> str:
     return f"{(ret - rand) / (expert - rand):.6f}"
 
 
-def _run_curve(run: Path, env: str, algo: str, seed) -> list[dict]:
+def _run_curve(run: Path, env: str, algo: str, seed, finished: bool) -> list[dict]:
     """A run folder's ``eval.csv`` as curves.csv rows (normalized return recomputed)."""
     with open(run / "eval.csv") as f:
         return [
-            {"env": env, "algo": algo, "seed": seed, **r, "normalized_return": renormalized(r)}
+            {
+                "env": env,
+                "algo": algo,
+                "seed": seed,
+                **r,
+                "normalized_return": renormalized(r),
+                "finished": int(finished),
+            }
             for r in csv.DictReader(f)
         ]
+
+
+def _unfinished_label(run: Path, config: dict) -> str:
+    """The algorithm label of a run without a summary: its snapshots record it, else config."""
+    for meta in ("best_policy.json", "policy.json"):
+        try:
+            return str(json.loads((run / meta).read_text())["algo"])
+        except (OSError, ValueError, KeyError):
+            continue
+    return str(config.get("algo", ""))
 
 
 def _algo_of(run: Path, default: str) -> str:
@@ -171,7 +188,7 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
         if not (summary.parent / "eval.csv").is_file():  # a summary alone: no curve to draw
             print(f"warning: {summary.parent} has a summary.json but no eval.csv", file=sys.stderr)
             continue
-        curves += _run_curve(summary.parent, row["env"], row["algo"], row["seed"])
+        curves += _run_curve(summary.parent, row["env"], row["algo"], row["seed"], True)
     for eval_csv in sorted((out / "runs").glob("*/eval.csv")):
         run = eval_csv.parent
         if (run / "summary.json").is_file():
@@ -185,7 +202,7 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
                 file=sys.stderr,
             )
             continue
-        curve = _run_curve(run, env, _algo_of(run, config.get("algo", "")), seed)
+        curve = _run_curve(run, env, _algo_of(run, _unfinished_label(run, config)), seed, False)
         if curve:
             print(
                 f"note: {run.name} is unfinished (no summary.json): its curve up to "
@@ -197,7 +214,7 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
         ("results.csv", results, RESULT_KEYS),
         ("curves.csv", curves, list(curves[0]) if curves else []),
     ):
-        if rows:
+        if curves or results:  # results.csv: a header alone where no run has finished yet
             with open(out / name, "w", newline="") as f:
                 writer = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
                 writer.writeheader()
@@ -372,6 +389,19 @@ def cmd_report(args) -> None:
         lines += [
             "",
             f"Runs: {len(results)}, wall time per run {min(walls):.0f}-{max(walls):.0f} s.",
+        ]
+    unfinished = sorted({(c["algo"], c["seed"]) for c in curves if c.get("finished", "1") == "0"})
+    if unfinished:
+        last = {
+            key: max(int(c["env_frames"]) for c in curves if (c["algo"], c["seed"]) == key)
+            for key in unfinished
+        }
+        lines += [
+            "",
+            "Unfinished runs (no summary.json: stopped, crashed or still running), counted in "
+            "the columns they reach: "
+            + ", ".join(f"{a} seed {s} (to {frames_label(last[a, s])})" for a, s in unfinished)
+            + ".",
         ]
     if included:
         lines += [

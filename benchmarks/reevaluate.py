@@ -12,10 +12,12 @@ biased upwards. This script loads each finished run's final policy (``policy.*``
 ``cvae.*`` for LAPAL: the decoder it acted through) and its best snapshot
 (``best_policy.*``, ``best_cvae.*``), runs ``--episodes`` deterministic episodes on env
 seeds none of the run's evaluations used (the run's seed + 3000; ``--seed-offset 2000``
-replays the run's own evaluation episodes), normalizes them with the
+replays the episodes of the run's expert reference, which are also those of all its
+evaluations where it ran with ``eval.same_episodes=true``), normalizes them with the
 run's own expert and random references (``summary.json``), and also against the run's
 expert run on the same episodes (its references come from a few episodes too; skipped
-with ``--no-expert``), and writes
+with ``--no-expert``; that expert mean is taken as exact in the standard error, and the
+random reference stays the run's), and writes
 ``<out>/reevaluate.csv`` and ``<out>/reevaluate.md``: per run and snapshot, the
 in-training number beside the re-evaluated mean ± its standard error.
 """
@@ -38,9 +40,11 @@ from torchrl_lapal.data import load_cvae, load_policy
 from torchrl_lapal.envs import LatentActionTransform, is_arm_reach, make_base_env, make_success_fn
 from torchrl_lapal.trainers import evaluate_episodes, make_expert_policy
 
+ROOT = Path(__file__).resolve().parents[1]
 SNAPSHOTS = {"final": "", "best": "best_"}
 FIELDS = [
     "run",
+    "algo",
     "snapshot",
     "frames",
     "in_training",
@@ -63,6 +67,11 @@ def _snapshot_frames(run: Path, prefix: str, summary: dict) -> tuple[int, float]
         meta = json.loads((run / f"{prefix}policy.json").read_text())
         return int(meta["frames"]), float(meta["normalized_return"])
     return int(summary["env_frames"]), float(summary["normalized_return"])
+
+
+def _algo(run: Path, summary: dict) -> str:
+    parts = run.name.split("__")  # the harness names runs <env>__<algo>__<seed>
+    return parts[1] if len(parts) == 3 else str(summary.get("algo", ""))
 
 
 def _normalize(mean: float, se: float, expert: float, rand: float) -> tuple[float, float]:
@@ -101,10 +110,15 @@ def expert_on_episodes(run: Path, episodes: int, seed_offset: int = 3000) -> flo
     """
     config = json.loads((run / "config.json").read_text())
     env = _base_env(config, episodes, seed_offset)
+    torch.manual_seed(int(config["seed"]) + seed_offset)  # the ArmReach demonstrator's noise
+    path = config["env"].get("expert_path")
+    here = Path(path or "")
+    if path and not here.exists() and not here.with_suffix(".json").exists():
+        path = str(ROOT / here)  # configs record paths relative to the repository root
     expert = make_expert_policy(
         config["env"]["name"],
         env,
-        config["env"].get("expert_path"),
+        path,
         noise_std=float(config.get("demos", {}).get("noise", 0.0)),  # ArmReach: the demonstrator
         env_kwargs=dict(config["env"].get("kwargs") or {}),
     )
@@ -127,6 +141,8 @@ def reevaluate_run(
     ``expert_return`` (the expert on these same episodes, :func:`expert_on_episodes`),
     where given, also gives ``normalized_same_expert`` against it.
     """
+    if episodes < 2:
+        raise ValueError(f"episodes must be >= 2 (a standard error needs two), got {episodes}")
     summary = json.loads((run / "summary.json").read_text())
     config = json.loads((run / "config.json").read_text())
     prefix = SNAPSHOTS[snapshot]
@@ -143,6 +159,7 @@ def reevaluate_run(
     frames, in_training = _snapshot_frames(run, prefix, summary)
     row = {
         "run": run.name,
+        "algo": _algo(run, summary),
         "snapshot": snapshot,
         "frames": frames,
         "in_training": round(in_training, 4),
@@ -167,7 +184,8 @@ def write_table(out: Path, rows: list[dict], command: str, seed_offset: int = 30
     seed_note = (
         "none of the runs' evaluations used"
         if seed_offset != 2000
-        else "of the runs' own evaluations"
+        else "of the runs' expert references (and of all their evaluations where they ran "
+        "with eval.same_episodes=true)"
     )
     same = all("normalized_same_expert" in r for r in rows)
     lines = [
@@ -180,13 +198,13 @@ def write_table(out: Path, rows: list[dict], command: str, seed_offset: int = 30
         "standard error), against the run's references"
         + (", and against the expert's mean return on those same episodes." if same else "."),
         "",
-        "| run | snapshot | frames | in training | re-evaluated |"
+        "| run | algo | snapshot | frames | in training | re-evaluated |"
         + (" expert on these episodes | re-evaluated, against it |" if same else ""),
-        "|---|---|---|---|---|" + ("---|---|" if same else ""),
+        "|---|---|---|---|---|---|" + ("---|---|" if same else ""),
     ]
     for r in rows:
         line = (
-            f"| {r['run']} | {r['snapshot']} | {r['frames']:,} | {r['in_training']:.3f} | "
+            f"| {r['run']} | {r['algo']} | {r['snapshot']} | {r['frames']:,} | {r['in_training']:.3f} | "
             f"{r['normalized_return']:.3f} ± {r['normalized_se']:.3f} |"
         )
         if same:
@@ -196,16 +214,17 @@ def write_table(out: Path, rows: list[dict], command: str, seed_offset: int = 30
             )
         lines.append(line)
     key = "normalized_same_expert" if same else "normalized_return"
-    finals = [r[key] for r in rows if r["snapshot"] == "final"]
-    if len(finals) > 1:
-        mean = sum(finals) / len(finals)
-        std = math.sqrt(sum((f - mean) ** 2 for f in finals) / len(finals))
-        against = "the expert on the same episodes" if same else "the runs' references"
-        lines += [
-            "",
-            f"Final snapshots, re-evaluated against {against}: {mean:.3f} ± {std:.3f} over "
-            f"{len(finals)} runs (mean ± std over runs).",
-        ]
+    against = "the expert on the same episodes" if same else "the runs' references"
+    for algo in sorted({r["algo"] for r in rows}, reverse=True):  # lapal before gail
+        finals = [r[key] for r in rows if r["snapshot"] == "final" and r["algo"] == algo]
+        if len(finals) > 1:
+            mean = sum(finals) / len(finals)
+            std = math.sqrt(sum((f - mean) ** 2 for f in finals) / len(finals))
+            lines += [
+                "",
+                f"{algo}, final snapshots re-evaluated against {against}: {mean:.3f} ± "
+                f"{std:.3f} over {len(finals)} runs (mean ± std over runs).",
+            ]
     text = "\n".join(lines) + "\n"
     (out / "reevaluate.md").write_text(text)
     with open(out / "reevaluate.csv", "w", newline="") as f:
@@ -224,7 +243,8 @@ def main(argv: list[str] | None = None) -> None:
         "--seed-offset",
         type=int,
         default=3000,
-        help="env seed = run seed + this; 2000 replays the run's own evaluation episodes",
+        help="env seed = run seed + this; 2000 replays the run's expert-reference episodes "
+        "(and its evaluations', where it ran with eval.same_episodes=true)",
     )
     parser.add_argument(
         "--no-expert",
@@ -240,7 +260,16 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(f"no finished runs (runs/*/summary.json) under {args.out}")
     torch.set_num_threads(args.threads)
     rows = []
+    for run in sorted({e.parent for e in (args.out / "runs").glob("*/eval.csv")} - set(runs)):
+        print(f"skipped: {run} is unfinished (no summary.json)", file=sys.stderr)
     for run in runs:
+        config = json.loads((run / "config.json").read_text())
+        if args.seed_offset == 2000 and not config.get("eval", {}).get("same_episodes", False):
+            print(
+                f"note: {run.name} ran with eval.same_episodes=false: seed offset 2000 "
+                "replays its expert-reference episodes, not its evaluations",
+                file=sys.stderr,
+            )
         todo = [s for s in args.snapshots if (run / f"{SNAPSHOTS[s]}policy.pt").is_file()]
         for snapshot in sorted(set(args.snapshots) - set(todo)):
             print(f"skipped: {run} has no {SNAPSHOTS[snapshot]}policy.pt", file=sys.stderr)

@@ -174,8 +174,13 @@ def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path
     assert own["final"]["normalized_return"] == pytest.approx(
         summary["normalized_return"], abs=1e-4
     )
-    assert own["best"]["frames"] == best["frames"]
-    assert own["best"]["normalized_return"] == pytest.approx(best["normalized_return"], abs=1e-4)
+    evals = {int(r["env_frames"]): r for r in csv.DictReader((run / "eval.csv").open())}
+    assert float(evals[best["frames"]]["normalized_return"]) == max(
+        float(r["normalized_return"]) for r in evals.values()
+    )
+    assert own["best"]["normalized_return"] == pytest.approx(
+        float(evals[best["frames"]]["normalized_return"]), abs=1e-4
+    )
     expert = reevaluate.expert_on_episodes(run, 4, seed_offset=2000)  # the run's reference
     assert expert == pytest.approx(summary["expert_return"], rel=1e-5)
     reevaluate.main(["--out", str(tmp_path), "--episodes", "8", "--snapshots", "final"])
@@ -186,10 +191,39 @@ def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path
     assert float(rows[0]["normalized_same_expert"]) == pytest.approx(against, abs=1e-3)
     fresh = reevaluate.reevaluate_run(run, "final", 4)  # the default seed offset: new episodes
     assert fresh["normalized_return"] != pytest.approx(own["final"]["normalized_return"])
-    assert "| ArmReach-4__lapal__0 | final | 512 |" in (tmp_path / "reevaluate.md").read_text()
+    assert (
+        "| ArmReach-4__lapal__0 | lapal | final | 512 |" in (tmp_path / "reevaluate.md").read_text()
+    )
+    reevaluate.main(["--out", str(tmp_path), "--episodes", "4", "--no-expert"])
+    assert "expert on these episodes" not in (tmp_path / "reevaluate.md").read_text()
+    with pytest.raises(ValueError, match="episodes must be >= 2"):
+        reevaluate.reevaluate_run(run, "final", 1)
     (run / "best_policy.pt").unlink()
     with pytest.raises(FileNotFoundError, match=r"no best_policy\.pt"):
         reevaluate.reevaluate_run(run, "best", 4)
+
+
+def test_reevaluate_standard_error_is_the_sample_std_over_root_n(tmp_path, monkeypatch):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import reevaluate
+
+    from torchrl_lapal.trainers.evaluation import EpisodeStats
+
+    run = tmp_path / "runs" / "E__gail__0"
+    run.mkdir(parents=True)
+    summary = {"env_frames": 100, "normalized_return": 0.5, "expert_return": 11.0}
+    (run / "summary.json").write_text(json.dumps({**summary, "random_return": 1.0}))
+    config = {"seed": 0, "env": {"name": "ArmReach-2", "max_episode_steps": 5}}
+    (run / "config.json").write_text(json.dumps(config))
+    (run / "policy.pt").write_bytes(b"")
+    monkeypatch.setattr(reevaluate, "load_policy", lambda path: None)
+    returns = torch.tensor([1.0, 2.0, 3.0, 4.0], dtype=torch.float64)
+    monkeypatch.setattr(reevaluate, "evaluate_episodes", lambda *a, **k: EpisodeStats(returns))
+    row = reevaluate.reevaluate_run(run, "final", 4, expert_return=6.0)
+    assert row["return_mean"] == 2.5 and row["return_se"] == pytest.approx(0.65, abs=0.01)
+    assert row["normalized_return"] == pytest.approx(0.15)  # (2.5 - 1) / (11 - 1)
+    assert row["normalized_se"] == pytest.approx(0.0645, abs=1e-3)
+    assert row["normalized_same_expert"] == pytest.approx(0.3)  # (2.5 - 1) / (6 - 1)
 
 
 def test_tidy_curves_recompute_the_normalized_return_from_the_returns(tmp_path):
@@ -225,6 +259,23 @@ def test_report_counts_a_run_continued_since_the_last_tidy_csvs(tmp_path):
     imitation.main(["report", "--out", str(tmp_path), "--budgets", "200"])  # continued by hand
     assert "| lapal | 0.900 (n=1) |" in (tmp_path / "table.md").read_text()
     assert "200,0.9" in (tmp_path / "curves.csv").read_text()
+
+
+def test_report_reads_a_folder_whose_runs_are_all_unfinished(tmp_path):
+    """A run stopped by hand (no summary.json) is tabulated, and named as unfinished."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import imitation
+
+    run = tmp_path / "runs" / "E__lapal_task_aware__0"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"env": {"name": "E"}, "seed": 0}))
+    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.1\n100,0.4\n200,0.3\n")
+    (tmp_path / "results.csv").write_text("run,env\nstale,E\n")  # left from an earlier run
+    imitation.main(["report", "--out", str(tmp_path), "--budgets", "200"])
+    table = (tmp_path / "table.md").read_text()
+    assert "| lapal_task_aware | 0.300 (n=1) | 0.100 (n=1) |" in table
+    assert "Unfinished runs" in table and "lapal_task_aware seed 0 (to 200)" in table
+    assert "stale" not in (tmp_path / "results.csv").read_text()
 
 
 def test_report_includes_another_folders_curves_up_to_a_frame_budget(tmp_path):
