@@ -31,6 +31,7 @@ import math
 import shlex
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -49,6 +50,7 @@ FIELDS = [
     "frames",
     "in_training",
     "episodes",
+    "seed_offset",
     "return_mean",
     "return_se",
     "normalized_return",
@@ -164,6 +166,7 @@ def reevaluate_run(
         "frames": frames,
         "in_training": round(in_training, 4),
         "episodes": episodes,
+        "seed_offset": seed_offset,
         "return_mean": round(stats.mean, 2),
         "return_se": round(se, 2),
         "success_rate": stats.success_rate,
@@ -180,7 +183,41 @@ def reevaluate_run(
     return row
 
 
-def write_table(out: Path, rows: list[dict], command: str, seed_offset: int = 3000) -> str:
+def earlier_rows(out: Path, redo: set[str], episodes: int, seed_offset: int) -> list[dict]:
+    """The rows of ``<out>/reevaluate.csv`` for runs not in ``redo``, as :func:`reevaluate_run` gives them.
+
+    Refused (``SystemExit``) where they were measured with other episodes or seeds.
+    """
+    path = out / "reevaluate.csv"
+    if not path.is_file():
+        return []
+    rows = [r for r in csv.DictReader(path.open()) if r["run"] not in redo]
+    for r in rows:
+        if (int(r["episodes"]), int(r.get("seed_offset") or -1)) != (episodes, seed_offset):
+            sys.exit(
+                f"{path}: {r['run']} was re-evaluated over {r['episodes']} episodes at seed "
+                f"offset {r.get('seed_offset') or 'unknown'}, not {episodes} at {seed_offset}: "
+                "re-evaluate all runs (leave out --runs) or pass the same options"
+            )
+    text = ("run", "algo", "snapshot")
+    return [{k: v if k in text else _number(v) for k, v in r.items() if v} for r in rows]
+
+
+def _number(text: str) -> int | float:
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def write_table(
+    out: Path,
+    rows: list[dict],
+    command: str,
+    seed_offset: int = 3000,
+    kept: Sequence[str] = (),
+) -> str:
+    rows = sorted(rows, key=lambda r: (r["run"], list(SNAPSHOTS).index(r["snapshot"])))
     seed_note = (
         "none of the runs' evaluations used"
         if seed_offset != 2000
@@ -189,7 +226,8 @@ def write_table(out: Path, rows: list[dict], command: str, seed_offset: int = 30
     )
     same = all("normalized_same_expert" in r for r in rows)
     lines = [
-        f"Command: `{command}`",
+        f"Command: `{command}`"
+        + (f" (the rows of {', '.join(kept)} kept from an earlier run of it)" if kept else ""),
         "",
         "Normalized return (expert = 1, random = 0), each run's saved snapshots: in training "
         "(the run's evaluation that saved it, against the run's own expert and random "
@@ -251,6 +289,12 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="skip running the expert on the same episodes (normalize by the run's references)",
     )
+    parser.add_argument(
+        "--runs",
+        nargs="+",
+        help="re-evaluate only these run folders (names under runs/); the other runs' rows "
+        "of an earlier reevaluate.csv with the same --episodes and --seed-offset are kept",
+    )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
     if args.episodes < 2:
@@ -258,8 +302,14 @@ def main(argv: list[str] | None = None) -> None:
     runs = sorted(s.parent for s in (args.out / "runs").glob("*/summary.json"))
     if not runs:
         sys.exit(f"no finished runs (runs/*/summary.json) under {args.out}")
+    rows, kept = [], []
+    if args.runs:
+        unknown = sorted(set(args.runs) - {r.name for r in runs})
+        if unknown:
+            sys.exit(f"--runs {unknown}: no such finished run under {args.out}/runs")
+        runs = [r for r in runs if r.name in args.runs]
+        rows = kept = earlier_rows(args.out, set(args.runs), args.episodes, args.seed_offset)
     torch.set_num_threads(args.threads)
-    rows = []
     for run in sorted({e.parent for e in (args.out / "runs").glob("*/eval.csv")} - set(runs)):
         print(f"skipped: {run} is unfinished (no summary.json)", file=sys.stderr)
     for run in runs:
@@ -289,11 +339,8 @@ def main(argv: list[str] | None = None) -> None:
     if not rows:
         sys.exit(f"no saved policies to re-evaluate under {args.out}/runs")
     argv_text = shlex.join(argv if argv is not None else sys.argv[1:])
-    print(
-        write_table(
-            args.out, rows, f"python benchmarks/reevaluate.py {argv_text}", args.seed_offset
-        )
-    )
+    command = f"python benchmarks/reevaluate.py {argv_text}"
+    print(write_table(args.out, rows, command, args.seed_offset, sorted({r["run"] for r in kept})))
 
 
 if __name__ == "__main__":

@@ -198,6 +198,26 @@ def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path
     assert "expert on these episodes" not in (tmp_path / "reevaluate.md").read_text()
     with pytest.raises(ValueError, match="episodes must be >= 2"):
         reevaluate.reevaluate_run(run, "final", 1)
+    # --runs redoes the named runs and keeps the other runs' rows measured the same way
+    earlier = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
+    other = [{**r, "run": "ArmReach-4__gail__7", "algo": "gail"} for r in earlier]
+    with open(tmp_path / "reevaluate.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(earlier[0]))
+        writer.writeheader()
+        writer.writerows(earlier + other)
+    redo = ["--out", str(tmp_path), "--runs", name, "--no-expert", "--snapshots", "final"]
+    reevaluate.main([*redo, "--episodes", "4"])
+    rows = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
+    assert sorted((r["run"], r["snapshot"]) for r in rows) == [
+        ("ArmReach-4__gail__7", "best"),
+        ("ArmReach-4__gail__7", "final"),
+        (name, "final"),
+    ]
+    assert "kept from an earlier run" in (tmp_path / "reevaluate.md").read_text()
+    with pytest.raises(SystemExit, match="re-evaluated over 4 episodes"):
+        reevaluate.main([*redo, "--episodes", "5"])
+    with pytest.raises(SystemExit, match="no such finished run"):
+        reevaluate.main(["--out", str(tmp_path), "--runs", "nope"])
     (run / "best_policy.pt").unlink()
     with pytest.raises(FileNotFoundError, match=r"no best_policy\.pt"):
         reevaluate.reevaluate_run(run, "best", 4)
