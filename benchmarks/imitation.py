@@ -166,7 +166,8 @@ def _unfinished_label(run: Path, config: dict) -> str:
     return str(config.get("algo", ""))
 
 
-def _algo_of(run: Path, default: str) -> str:
+def run_algo(run: Path, default: str) -> str:
+    """The algorithm label in a harness run folder's name, else ``default``."""
     parts = run.name.split("__")  # the harness names runs <env>__<algo>__<seed>
     return parts[1] if len(parts) == 3 else default
 
@@ -183,7 +184,7 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
         row = {**json.loads(summary.read_text()), "run": summary.parent.name}
         # A resumed run's summary has the last session's wall_s and the whole run's total.
         row["wall_s"] = row.get("total_wall_s", row["wall_s"])
-        row["algo"] = _algo_of(summary.parent, row.get("algo", ""))
+        row["algo"] = run_algo(summary.parent, row.get("algo", ""))
         results.append(row)
         if not (summary.parent / "eval.csv").is_file():  # a summary alone: no curve to draw
             print(f"warning: {summary.parent} has a summary.json but no eval.csv", file=sys.stderr)
@@ -202,7 +203,7 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
                 file=sys.stderr,
             )
             continue
-        curve = _run_curve(run, env, _algo_of(run, _unfinished_label(run, config)), seed, False)
+        curve = _run_curve(run, env, run_algo(run, _unfinished_label(run, config)), seed, False)
         if curve:
             print(
                 f"note: {run.name} is unfinished (no summary.json): its curve up to "

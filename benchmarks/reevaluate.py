@@ -29,12 +29,14 @@ import csv
 import json
 import math
 import shlex
+import statistics
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import torch
+from imitation import run_algo  # benchmarks/ is on sys.path
 from torchrl.envs import TransformedEnv
 
 from torchrl_lapal.data import load_cvae, load_policy
@@ -69,11 +71,6 @@ def _snapshot_frames(run: Path, prefix: str, summary: dict) -> tuple[int, float]
         meta = json.loads((run / f"{prefix}policy.json").read_text())
         return int(meta["frames"]), float(meta["normalized_return"])
     return int(summary["env_frames"]), float(summary["normalized_return"])
-
-
-def _algo(run: Path, summary: dict) -> str:
-    parts = run.name.split("__")  # the harness names runs <env>__<algo>__<seed>
-    return parts[1] if len(parts) == 3 else str(summary.get("algo", ""))
 
 
 def _normalize(mean: float, se: float, expert: float, rand: float) -> tuple[float, float]:
@@ -161,7 +158,7 @@ def reevaluate_run(
     frames, in_training = _snapshot_frames(run, prefix, summary)
     row = {
         "run": run.name,
-        "algo": _algo(run, summary),
+        "algo": run_algo(run, str(summary.get("algo", ""))),
         "snapshot": snapshot,
         "frames": frames,
         "in_training": round(in_training, 4),
@@ -256,8 +253,7 @@ def write_table(
     for algo in sorted({r["algo"] for r in rows}, reverse=True):  # lapal before gail
         finals = [r[key] for r in rows if r["snapshot"] == "final" and r["algo"] == algo]
         if len(finals) > 1:
-            mean = sum(finals) / len(finals)
-            std = math.sqrt(sum((f - mean) ** 2 for f in finals) / len(finals))
+            mean, std = statistics.mean(finals), statistics.pstdev(finals)
             lines += [
                 "",
                 f"{algo}, final snapshots re-evaluated against {against}: {mean:.3f} ± "
