@@ -140,6 +140,10 @@ def renormalized(row: dict) -> str:
     return f"{(ret - rand) / (expert - rand):.6f}"
 
 
+#: curves.csv's columns where no run has an eval.csv yet (each run's rows add its eval.csv's).
+CURVE_KEYS = ["env", "algo", "seed", "env_frames", "normalized_return", "finished"]
+
+
 def _run_curve(run: Path, env: str, algo: str, seed, finished: bool) -> list[dict]:
     """A run folder's ``eval.csv`` as curves.csv rows (normalized return recomputed)."""
     with open(run / "eval.csv") as f:
@@ -213,7 +217,7 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
         curves += curve
     for name, rows, keys in (
         ("results.csv", results, RESULT_KEYS),
-        ("curves.csv", curves, list(curves[0]) if curves else []),
+        ("curves.csv", curves, list(curves[0]) if curves else CURVE_KEYS),
     ):
         if curves or results:  # results.csv: a header alone where no run has finished yet
             with open(out / name, "w", newline="") as f:

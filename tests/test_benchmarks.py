@@ -114,7 +114,7 @@ def test_imitation_harness_runs_a_grid_and_reports(tmp_path):
 
 def test_tidy_results_count_a_resumed_runs_whole_wall_time(tmp_path):
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    from imitation import write_tidy
+    from imitation import CURVE_KEYS, write_tidy
 
     for name, extra in (("E__lapal__0", {"total_wall_s": 900.0}), ("E__gail__0", {})):
         run = tmp_path / "runs" / name
@@ -129,6 +129,11 @@ def test_tidy_results_count_a_resumed_runs_whole_wall_time(tmp_path):
     (tmp_path / "runs" / "E__gail__0" / "eval.csv").unlink()  # a summary with no curve
     results, curves = write_tidy(tmp_path)
     assert len(results) == 2 and [c["algo"] for c in curves] == ["lapal"]
+    (tmp_path / "runs" / "E__lapal__0" / "eval.csv").unlink()  # no curve at all
+    results, curves = write_tidy(tmp_path)
+    assert len(results) == 2 and curves == []
+    text = (tmp_path / "curves.csv").read_text()  # a header a reader can parse, no rows
+    assert text.splitlines() == [",".join(CURVE_KEYS)]
 
 
 def test_tidy_curves_include_unfinished_runs_but_not_their_results(tmp_path, capsys):
