@@ -15,7 +15,10 @@ discriminator): ``sac_env_reward`` (SAC on env actions: how far the budget takes
 agent that knows the reward) and ``lapal_env_reward`` (SAC on the frozen CVAE's latent
 actions: what the latent action space allows). They are drawn dashed.
 ``run`` writes ``<out>/runs/<env>__<algo>__<seed>/`` (the example's run folders) and
-the tidy ``<out>/results.csv`` (one row per finished run: its ``summary.json``) and
+the tidy ``<out>/results.csv`` (one row per finished run: its ``summary.json``; a run
+that ``collector.max_wall_s`` stopped short of its frames is unfinished, and ``run``
+resumes it where the command's ``collector.max_wall_s``, which counts the whole run's
+wall time, leaves room) and
 ``<out>/curves.csv`` (one row per evaluation, unfinished runs' included: env, algo, seed, env_frames,
 return_mean, return_std, normalized_return). ``report`` rewrites those two CSVs from
 ``<out>/runs`` where it exists (a run resumed by hand counts), reads them
@@ -109,12 +112,64 @@ def example_command(
     ]
 
 
+def wall_stopped(run: Path) -> dict | None:
+    """The summary of a run that ``collector.max_wall_s`` stopped short of its frames, else None.
+
+    Such a run wrote a ``summary.json`` (``stopped_by_max_wall_s: true``) but is not finished:
+    the harness resumes it and leaves it out of ``results.csv``, like a run without a summary.
+    """
+    try:
+        summary = json.loads((run / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(summary, dict) or not summary.get("stopped_by_max_wall_s"):
+        return None
+    try:  # stopped by the clock at its very last evaluation: finished after all
+        config = json.loads((run / "config.json").read_text())
+        total = (
+            config["collector"]["total_frames"] if "collector" in config else config["total_frames"]
+        )
+        if int(summary.get("env_frames", 0)) >= int(total):
+            return None
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return summary
+
+
+def max_wall_s(overrides: list[str]) -> float | None:
+    """The ``collector.max_wall_s`` a command line's overrides give (the last one), else None."""
+    value = None
+    for o in overrides:
+        key, _, v = o.partition("=")
+        if key.lstrip("+~") == "collector.max_wall_s":
+            value = None if v.strip().lower() in ("null", "none", "") else float(v)
+    return value
+
+
+def finished(run: Path) -> bool:
+    """Whether a run folder holds a finished run: a summary, not one stopped by the clock."""
+    return (run / "summary.json").is_file() and wall_stopped(run) is None
+
+
 def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen | None:
     name = f"{env}__{algo}__{seed}"
     run = out / "runs" / name
-    if (run / "summary.json").is_file():
+    if finished(run):
         return None
-    if (run / "checkpoint.pt").is_file():  # crashed: continue
+    stopped = wall_stopped(run)
+    if stopped is not None:
+        spent = float(stopped.get("total_wall_s", stopped.get("wall_s", 0.0)))
+        limit = max_wall_s(args.overrides)
+        where = f"{name} was stopped by collector.max_wall_s at {stopped.get('env_frames')} frames"
+        if limit is not None and limit <= spent:  # the limit counts the whole run's wall time
+            print(
+                f"note: {where} after {spent:.0f} s: left as it is; pass a "
+                f"collector.max_wall_s above {spent:.0f} to continue it",
+                flush=True,
+            )
+            return None
+        print(f"note: {where} after {spent:.0f} s: resuming it", flush=True)
+    if (run / "checkpoint.pt").is_file():  # crashed or stopped by the clock: continue
         resume = ["run.resume=true"]
     else:  # crashed before its first checkpoint (or never started): start over
         resume = ["run.overwrite=true"] if run.exists() else []
@@ -181,10 +236,13 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
 
     A finished run (its ``summary.json``) gives a results row and its curve; an unfinished
     one (an ``eval.csv`` and ``config.json`` but no summary: running, stopped by hand or
-    crashed) gives its curve alone, so it can be drawn and compared up to where it got.
+    crashed; or a summary of a run ``collector.max_wall_s`` stopped short of its frames)
+    gives its curve alone, so it can be drawn and compared up to where it got.
     """
     results, curves = [], []
     for summary in sorted((out / "runs").glob("*/summary.json")):
+        if not finished(summary.parent):
+            continue
         row = {**json.loads(summary.read_text()), "run": summary.parent.name}
         # A resumed run's summary has the last session's wall_s and the whole run's total.
         row["wall_s"] = row.get("total_wall_s", row["wall_s"])
@@ -196,7 +254,7 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
         curves += _run_curve(summary.parent, row["env"], row["algo"], row["seed"], True)
     for eval_csv in sorted((out / "runs").glob("*/eval.csv")):
         run = eval_csv.parent
-        if (run / "summary.json").is_file():
+        if finished(run):
             continue
         try:
             config = json.loads((run / "config.json").read_text())
@@ -208,9 +266,10 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
             )
             continue
         curve = _run_curve(run, env, run_algo(run, _unfinished_label(run, config)), seed, False)
+        why = "no summary.json" if wall_stopped(run) is None else "stopped by collector.max_wall_s"
         if curve:
             print(
-                f"note: {run.name} is unfinished (no summary.json): its curve up to "
+                f"note: {run.name} is unfinished ({why}): its curve up to "
                 f"{curve[-1]['env_frames']} frames joins curves.csv, not results.csv",
                 file=sys.stderr,
             )
@@ -403,7 +462,8 @@ def cmd_report(args) -> None:
         }
         lines += [
             "",
-            "Unfinished runs (no summary.json: stopped, crashed or still running), counted in "
+            "Unfinished runs (no summary.json: stopped, crashed or still running; or stopped "
+            "by collector.max_wall_s), counted in "
             "the columns they reach: "
             + ", ".join(f"{a} seed {s} (to {frames_label(last[a, s])})" for a, s in unfinished)
             + ".",

@@ -162,6 +162,54 @@ def test_tidy_curves_include_unfinished_runs_but_not_their_results(tmp_path, cap
     assert "E__gail__0 has no summary.json and no readable config.json" in err
 
 
+def test_runs_stopped_by_the_wall_clock_are_unfinished_and_resumed(tmp_path, monkeypatch, capsys):
+    """A summary with ``stopped_by_max_wall_s`` short of the frames: curve only, resumed."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import imitation
+
+    runs = {s: tmp_path / "runs" / f"E__lapal__{s}" for s in (0, 1, 2)}
+    frames = {0: 1000, 1: 400, 2: 1000}  # seed 2: out of time at its very last evaluation
+    for seed, run in runs.items():
+        run.mkdir(parents=True)
+        (run / "eval.csv").write_text(f"env_frames,normalized_return\n0,0.0\n{frames[seed]},0.5\n")
+        (run / "config.json").write_text(
+            json.dumps({"env": {"name": "E"}, "seed": seed, "collector": {"total_frames": 1000}})
+        )
+        summary = {"env": "E", "seed": seed, "wall_s": 9.0, "env_frames": frames[seed]}
+        summary["stopped_by_max_wall_s"] = seed > 0
+        (run / "summary.json").write_text(json.dumps(summary))
+        (run / "checkpoint.pt").write_bytes(b"")
+    assert [imitation.finished(r) for r in runs.values()] == [True, False, True]
+    results, curves = imitation.write_tidy(tmp_path)
+    assert sorted(r["run"] for r in results) == ["E__lapal__0", "E__lapal__2"]
+    assert sorted((c["seed"], c["finished"]) for c in curves if c["env_frames"] != "0") == [
+        (0, 1),
+        (1, 0),
+        (2, 1),
+    ]
+    assert "E__lapal__1 is unfinished (stopped by collector.max_wall_s)" in capsys.readouterr().err
+    launched = []
+    monkeypatch.setattr(imitation.subprocess, "Popen", lambda cmd, **kw: launched.append(cmd))
+    args = imitation.parser().parse_args(
+        ["run", "--env", "E", "--frames", "1000", "--eval-every", "500", "--out", str(tmp_path)]
+    )
+    for seed in (0, 1, 2):
+        imitation.launch(tmp_path, "E", "lapal", seed, args)
+    assert len(launched) == 1 and "seed=1" in launched[0] and "run.resume=true" in launched[0]
+    assert (
+        "E__lapal__1 was stopped by collector.max_wall_s at 400 frames" in capsys.readouterr().out
+    )
+    args.overrides = ["collector.max_wall_s=9"]  # no room left under the same limit
+    assert imitation.launch(tmp_path, "E", "lapal", 1, args) is None and len(launched) == 1
+    assert "pass a collector.max_wall_s above 9 to continue it" in capsys.readouterr().out
+    args.overrides = ["collector.max_wall_s=9", "collector.max_wall_s=20"]  # the last one counts
+    imitation.launch(tmp_path, "E", "lapal", 1, args)
+    assert len(launched) == 2
+    assert (
+        "E__lapal__1 was stopped by collector.max_wall_s at 400 frames" in capsys.readouterr().out
+    )
+
+
 def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path):
     """``benchmarks/reevaluate.py``: at the run's evaluation seed it reproduces eval.csv."""
     name = "ArmReach-4__lapal__0"
