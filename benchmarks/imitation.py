@@ -256,17 +256,27 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
         run = eval_csv.parent
         if finished(run):
             continue
-        try:
-            config = json.loads((run / "config.json").read_text())
-            env, seed = config["env"]["name"], config["seed"]
-        except (OSError, ValueError, KeyError, TypeError) as err:
-            print(
-                f"warning: {run} has no summary.json and no readable config.json ({err}): left out",
-                file=sys.stderr,
+        stopped = wall_stopped(run)
+        if stopped is not None:  # its summary says what it ran
+            env, seed, algo = (
+                stopped["env"],
+                stopped["seed"],
+                run_algo(run, stopped.get("algo", "")),
             )
-            continue
-        curve = _run_curve(run, env, run_algo(run, _unfinished_label(run, config)), seed, False)
-        why = "no summary.json" if wall_stopped(run) is None else "stopped by collector.max_wall_s"
+            why = "stopped by collector.max_wall_s"
+        else:
+            try:
+                config = json.loads((run / "config.json").read_text())
+                env, seed = config["env"]["name"], config["seed"]
+            except (OSError, ValueError, KeyError, TypeError) as err:
+                print(
+                    f"warning: {run} has no summary.json and no readable config.json ({err}): "
+                    "left out",
+                    file=sys.stderr,
+                )
+                continue
+            algo, why = run_algo(run, _unfinished_label(run, config)), "no summary.json"
+        curve = _run_curve(run, env, algo, seed, False)
         if curve:
             print(
                 f"note: {run.name} is unfinished ({why}): its curve up to "

@@ -180,13 +180,19 @@ def test_runs_stopped_by_the_wall_clock_are_unfinished_and_resumed(tmp_path, mon
         (run / "summary.json").write_text(json.dumps(summary))
         (run / "checkpoint.pt").write_bytes(b"")
     assert [imitation.finished(r) for r in runs.values()] == [True, False, True]
+    old = tmp_path / "runs" / "E__gail__3"  # an older, flat config.json, stopped short
+    old.mkdir()
+    (old / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n300,0.25\n")
+    (old / "config.json").write_text(json.dumps({"env": "E", "seed": 3, "total_frames": 1000}))
+    (old / "summary.json").write_text(
+        json.dumps({"env": "E", "seed": 3, "env_frames": 300, "stopped_by_max_wall_s": True})
+    )
+    assert not imitation.finished(old)
     results, curves = imitation.write_tidy(tmp_path)
     assert sorted(r["run"] for r in results) == ["E__lapal__0", "E__lapal__2"]
-    assert sorted((c["seed"], c["finished"]) for c in curves if c["env_frames"] != "0") == [
-        (0, 1),
-        (1, 0),
-        (2, 1),
-    ]
+    assert sorted(
+        (c["seed"], c["algo"], c["finished"]) for c in curves if c["env_frames"] != "0"
+    ) == [(0, "lapal", 1), (1, "lapal", 0), (2, "lapal", 1), (3, "gail", 0)]
     assert "E__lapal__1 is unfinished (stopped by collector.max_wall_s)" in capsys.readouterr().err
     launched = []
     monkeypatch.setattr(imitation.subprocess, "Popen", lambda cmd, **kw: launched.append(cmd))
