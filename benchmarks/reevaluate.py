@@ -298,7 +298,7 @@ def main(argv: list[str] | None = None) -> None:
     runs = sorted(s.parent for s in (args.out / "runs").glob("*/summary.json"))
     if not runs:
         sys.exit(f"no finished runs (runs/*/summary.json) under {args.out}")
-    rows, kept = [], []
+    rows, kept, all_finished = [], [], set(runs)
     if args.runs:
         unknown = sorted(set(args.runs) - {r.name for r in runs})
         if unknown:
@@ -306,7 +306,7 @@ def main(argv: list[str] | None = None) -> None:
         runs = [r for r in runs if r.name in args.runs]
         rows = kept = earlier_rows(args.out, set(args.runs), args.episodes, args.seed_offset)
     torch.set_num_threads(args.threads)
-    for run in sorted({e.parent for e in (args.out / "runs").glob("*/eval.csv")} - set(runs)):
+    for run in sorted({e.parent for e in (args.out / "runs").glob("*/eval.csv")} - all_finished):
         print(f"skipped: {run} is unfinished (no summary.json)", file=sys.stderr)
     for run in runs:
         config = json.loads((run / "config.json").read_text())

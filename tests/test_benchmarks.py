@@ -216,7 +216,7 @@ def test_runs_stopped_by_the_wall_clock_are_unfinished_and_resumed(tmp_path, mon
     )
 
 
-def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path):
+def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path, capsys):
     """``benchmarks/reevaluate.py``: at the run's evaluation seed it reproduces eval.csv."""
     name = "ArmReach-4__lapal__0"
     # demos.noise=0: a deterministic demonstrator, so its reference return can be replayed
@@ -264,8 +264,13 @@ def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path
         writer = csv.DictWriter(f, fieldnames=list(earlier[0]))
         writer.writeheader()
         writer.writerows(earlier + other)
+    import shutil
+
+    shutil.copytree(run, tmp_path / "runs" / "ArmReach-4__gail__7")  # finished, not redone
     redo = ["--out", str(tmp_path), "--runs", name, "--no-expert", "--snapshots", "final"]
+    capsys.readouterr()
     reevaluate.main([*redo, "--episodes", "4"])
+    assert "unfinished" not in capsys.readouterr().err  # a kept run is not called unfinished
     rows = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
     assert sorted((r["run"], r["snapshot"]) for r in rows) == [
         ("ArmReach-4__gail__7", "best"),
