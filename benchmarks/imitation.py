@@ -168,6 +168,9 @@ def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen 
                 flush=True,
             )
             return None
+        if not (run / "checkpoint.pt").is_file():  # e.g. a committed curve: never start over
+            print(f"note: {where} and has no checkpoint.pt to continue from: left as it is")
+            return None
         print(f"note: {where} after {spent:.0f} s: resuming it", flush=True)
     if (run / "checkpoint.pt").is_file():  # crashed or stopped by the clock: continue
         resume = ["run.resume=true"]

@@ -211,9 +211,11 @@ def test_runs_stopped_by_the_wall_clock_are_unfinished_and_resumed(tmp_path, mon
     args.overrides = ["collector.max_wall_s=9", "collector.max_wall_s=20"]  # the last one counts
     imitation.launch(tmp_path, "E", "lapal", 1, args)
     assert len(launched) == 2
-    assert (
-        "E__lapal__1 was stopped by collector.max_wall_s at 400 frames" in capsys.readouterr().out
-    )
+    (runs[1] / "checkpoint.pt").unlink()  # nothing to continue from: its files are kept
+    assert imitation.launch(tmp_path, "E", "lapal", 1, args) is None and len(launched) == 2
+    out = capsys.readouterr().out  # resumed (the larger limit), then left as it is
+    assert "400 frames after 9 s: resuming it" in out and "no checkpoint.pt" in out
+    assert (runs[1] / "eval.csv").is_file()
 
 
 def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path, capsys):
