@@ -124,11 +124,12 @@ def wall_stopped(run: Path) -> dict | None:
         return None
     if not isinstance(summary, dict) or not summary.get("stopped_by_max_wall_s"):
         return None
+    # Only for such a summary: the configs module pulls in torch, which the harness otherwise
+    # does without.
+    from torchrl_lapal.trainers.configs import flat_config
+
     try:  # stopped by the clock at its very last evaluation: finished after all
-        config = json.loads((run / "config.json").read_text())
-        total = (
-            config["collector"]["total_frames"] if "collector" in config else config["total_frames"]
-        )
+        total = flat_config(json.loads((run / "config.json").read_text()))["total_frames"]
         if int(summary.get("env_frames", 0)) >= int(total):
             return None
     except (OSError, ValueError, KeyError, TypeError):
@@ -154,9 +155,9 @@ def finished(run: Path) -> bool:
 def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen | None:
     name = f"{env}__{algo}__{seed}"
     run = out / "runs" / name
-    if finished(run):
-        return None
     stopped = wall_stopped(run)
+    if stopped is None and (run / "summary.json").is_file():  # finished
+        return None
     if stopped is not None:
         spent = float(stopped.get("total_wall_s", stopped.get("wall_s", 0.0)))
         limit = max_wall_s(args.overrides)
@@ -257,9 +258,9 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
         curves += _run_curve(summary.parent, row["env"], row["algo"], row["seed"], True)
     for eval_csv in sorted((out / "runs").glob("*/eval.csv")):
         run = eval_csv.parent
-        if finished(run):
-            continue
         stopped = wall_stopped(run)
+        if stopped is None and (run / "summary.json").is_file():  # finished: done above
+            continue
         if stopped is not None:  # its summary says what it ran
             env, seed, algo = (
                 stopped["env"],
