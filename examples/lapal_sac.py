@@ -123,6 +123,7 @@ RESUME_SAFE = (
     *HOW_IT_COMPUTES,
     "logger.backend",
     "logger.wandb_mode",
+    "logger.every_frames",
     "run.dir",
     "run.name",
     "run.resume",
@@ -324,12 +325,13 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         }
         if curve.success[-1] is not None:
             metrics["eval/success_rate"] = curve.success[-1]
-        if loop.losses is not None:
-            metrics.update({f"sac/{k}": float(v) for k, v in loop.losses.items()})
-        if updater.last_metrics is not None:
-            metrics.update(
-                {f"discriminator/{k}": float(v) for k, v in updater.last_metrics.items()}
-            )
+        if cfg.logger.every_frames is None:  # else on_log writes them, as means
+            if loop.losses is not None:
+                metrics.update({f"sac/{k}": float(v) for k, v in loop.losses.items()})
+            if updater.last_metrics is not None:
+                metrics.update(
+                    {f"discriminator/{k}": float(v) for k, v in updater.last_metrics.items()}
+                )
         log(logger, metrics, loop.frames)
         loop.bar.set_postfix(ret=f"{mean:.1f}", norm=f"{metrics['eval/normalized_return']:.2f}")
         state = {
@@ -341,6 +343,12 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         save_checkpoint(run / "checkpoint.pt", state)
         if cfg.run.save_replay:
             save_replay_buffer(replay, run / "replay", frames=loop.frames)
+
+    def on_log(loop: OffPolicyLoop, sac_means: dict[str, float]) -> None:
+        """The training scalars as means over the updates since the last log."""
+        metrics = {f"sac/{k}": v for k, v in sac_means.items()}
+        metrics.update({f"discriminator/{k}": v for k, v in updater.metric_means.pop().items()})
+        log(logger, metrics, loop.frames)
 
     loop = OffPolicyLoop(
         collector,
@@ -354,6 +362,8 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         restored_rows=restored,
         utd=cfg.sac.utd,
         eval_every_frames=cfg.eval.every_frames,
+        on_log=on_log if cfg.logger.every_frames is not None and logger is not None else None,
+        log_every_frames=cfg.logger.every_frames,
         max_wall_s=cfg.collector.max_wall_s,
         run_seconds=run_seconds,
         progress=cfg.run.progress,

@@ -203,6 +203,22 @@ def test_example_logs_to_wandb_offline(tmp_path):
     assert list((tmp_path / "wb" / "wandb").glob("offline-run-*"))
 
 
+def test_training_scalars_are_logged_as_means_every_n_frames(tmp_path):
+    proc = _run(tmp_path, "logger.every_frames=128")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    scalars = tmp_path / "run" / "logs" / "scalars"
+
+    def steps(name):
+        rows = (scalars / f"{name}.csv").read_text().split()
+        return [int(row.split(",")[0]) for row in rows]
+
+    # Updates start at 128 frames (the random ones); batches of 64 frames up to 512. Every
+    # 128 frames a mean over the updates since the last; nothing more at the evaluations.
+    assert steps("sac/loss_qvalue") == [128, 256, 384, 512]
+    assert steps("discriminator/loss_discriminator") == [128, 256, 384, 512]
+    assert steps("eval/normalized_return") == [256, 512]
+
+
 @pytest.mark.slow
 def test_lapal_learns_arm_reach(tmp_path):
     """Behaviour, not wiring: 12k env frames of the default LAPAL set-up on ArmReach-10.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 from tensordict import TensorDict
 
@@ -71,3 +72,42 @@ def test_resumed_runs_start_updating_at_once_only_with_their_buffer():
     assert start(0, resumed=False, restored_rows=0, init_random_frames=100) == 100
     assert start(500, resumed=True, restored_rows=500, init_random_frames=100) == 500
     assert start(500, resumed=True, restored_rows=0, init_random_frames=100) == 600
+
+
+def test_on_log_gets_the_mean_losses_of_the_updates_since_the_last_call():
+    collector, calls = _Collector(8, 10), []
+    loop = OffPolicyLoop(
+        collector,
+        lambda data: None,
+        lambda f: TensorDict({"loss": torch.tensor(float(f)), "sub": {"x": torch.ones(2) * f}}),
+        lambda loop: None,
+        frames=0,
+        total_frames=80,
+        learning_starts=20,
+        utd=0.5,
+        eval_every_frames=100,
+        on_log=lambda loop, means: calls.append((loop.frames, means)),
+        log_every_frames=20,
+        progress=False,
+    ).run()
+    # 5 updates per batch from 20 frames on, each losing its frame count: a log every 20
+    # frames averages the batches since the last (none before updates start at 20 frames).
+    assert calls == [
+        (20, {"loss": 20.0, "sub/x": 20.0}),
+        (40, {"loss": 35.0, "sub/x": 35.0}),
+        (60, {"loss": 55.0, "sub/x": 55.0}),
+        (80, {"loss": 75.0, "sub/x": 75.0}),
+    ]
+    assert loop.loss_means.count == 0 and loop.losses["loss"] == 80.0
+    with pytest.raises(ValueError, match="log_every_frames"):
+        OffPolicyLoop(
+            None,
+            print,
+            print,
+            print,
+            frames=0,
+            total_frames=1,
+            utd=1.0,
+            eval_every_frames=1,
+            on_log=print,
+        )

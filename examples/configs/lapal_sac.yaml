@@ -82,6 +82,7 @@ compute:
 logger:
   backend: csv
   wandb_mode: offline
+  every_frames: null
 run:
   dir: runs
   name: null

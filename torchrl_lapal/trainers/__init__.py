@@ -29,7 +29,7 @@ from torchrl_lapal.trainers.evaluation import (
     evaluate_policy,
     random_policy,
 )
-from torchrl_lapal.trainers.loggers import make_logger
+from torchrl_lapal.trainers.loggers import ScalarMeans, make_logger
 from torchrl_lapal.trainers.loop import OffPolicyLoop, collector_from_config, make_collector
 from torchrl_lapal.trainers.sac import SACUpdater
 from torchrl_lapal.trainers.transfer import (
@@ -52,6 +52,7 @@ __all__ = [
     "ImitationStep",
     "OffPolicyLoop",
     "SACUpdater",
+    "ScalarMeans",
     "TaskAgnosticLAPAL",
     "TaskAwareLAPAL",
     "TransferResult",

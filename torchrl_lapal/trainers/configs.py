@@ -420,10 +420,16 @@ class LoggerConfig(_Checks):
     _group = "logger"
     backend: str = option("csv", "csv, wandb or none")
     wandb_mode: str = option("offline", "offline or online (logger.backend=wandb)")
+    every_frames: int | None = option(
+        None,
+        "env frames between logs of the training scalars (sac/*, discriminator/*), each the "
+        "mean over the updates since the last; null: the last update's at each evaluation",
+    )
 
     def __post_init__(self) -> None:
         self.choice("backend", ("csv", "wandb", "none"))
         self.choice("wandb_mode", ("offline", "online"))
+        self.positive("every_frames", allow_none=True)
 
 
 @dataclass

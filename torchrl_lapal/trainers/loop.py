@@ -12,6 +12,7 @@ from tqdm.auto import tqdm
 
 from torchrl_lapal.data.finite import check_finite
 from torchrl_lapal.envs.factory import make_base_env
+from torchrl_lapal.trainers.loggers import ScalarMeans
 
 #: What :class:`OffPolicyLoop` checks in every collected batch before storing it.
 COLLECTED_KEYS: tuple = (("next", "observation"), ("next", "reward"), "observation")
@@ -178,6 +179,10 @@ class OffPolicyLoop:
         update: one update (``update(frames)`` returns its losses).
         on_evaluate: called at every evaluation point with the loop (``frames``,
             ``losses``, ``bar``); returning ``True`` stops the loop early.
+        on_log: called every ``log_every_frames`` env frames, once updates have run, as
+            ``on_log(loop, means)``: ``means`` maps each loss to its mean over the updates
+            since the previous call (``loop.losses`` holds the last update's alone).
+            Defaults to ``None``: no such calls.
 
     Keyword Args:
         frames: env frames already collected (a resumed run's count).
@@ -189,6 +194,7 @@ class OffPolicyLoop:
             refills ``init_random_frames`` frames first.
         utd: updates per collected frame.
         eval_every_frames: frames between evaluations (one also runs at the budget).
+        log_every_frames: frames between ``on_log`` calls (needed with ``on_log``).
         max_wall_s, run_seconds: stop (after an evaluation) once ``run_seconds()``
             reaches ``max_wall_s``.
         progress, desc: the progress bar.
@@ -214,6 +220,8 @@ class OffPolicyLoop:
         restored_rows: int = 0,
         utd: float,
         eval_every_frames: int,
+        on_log: Callable[[OffPolicyLoop, dict[str, float]], None] | None = None,
+        log_every_frames: int | None = None,
         max_wall_s: float | None = None,
         run_seconds: Callable[[], float] | None = None,
         progress: bool = True,
@@ -224,6 +232,8 @@ class OffPolicyLoop:
             raise ValueError(f"utd must be > 0, got {utd}")
         if eval_every_frames < 1:
             raise ValueError(f"eval_every_frames must be >= 1, got {eval_every_frames}")
+        if on_log is not None and (log_every_frames is None or log_every_frames < 1):
+            raise ValueError(f"on_log needs log_every_frames >= 1, got {log_every_frames}")
         self.collector = collector
         self.store = store
         self.update = update
@@ -240,6 +250,10 @@ class OffPolicyLoop:
         self.learning_starts = learning_starts
         self.utd = utd
         self.eval_every_frames = eval_every_frames
+        self.on_log = on_log
+        self.log_every_frames = log_every_frames
+        #: Means of the losses of the updates since the last ``on_log`` call.
+        self.loss_means = ScalarMeans()
         self.max_wall_s = max_wall_s
         self.run_seconds = run_seconds
         self.progress = progress
@@ -268,6 +282,8 @@ class OffPolicyLoop:
         """Runs until the budget, an early stop or the wall-time limit; returns ``self``."""
         t0 = self.started_at = time.time()
         next_eval = (self.frames // self.eval_every_frames + 1) * self.eval_every_frames
+        log_every = self.log_every_frames or 1
+        next_log = (self.frames // log_every + 1) * log_every
         self.bar = tqdm(
             total=self.total_frames,
             initial=self.frames,
@@ -294,12 +310,18 @@ class OffPolicyLoop:
                 updated = credit >= 1
                 while credit >= 1:
                     self.losses = self.update(self.frames)
+                    if self.on_log is not None:
+                        self.loss_means.add(self.losses)
                     credit -= 1
                 if updated and self.finite_keys is not None and self.losses is not None:
                     check_finite(
                         self.losses, where=f"the losses of the update at {self.frames} env frames"
                     )
                 collector.update_policy_weights_()  # type: ignore[union-attr]
+                if self.on_log is not None and self.frames >= next_log:
+                    next_log = (self.frames // log_every + 1) * log_every
+                    if self.loss_means.count:
+                        self.on_log(self, self.loss_means.pop())
                 out_of_time = (
                     self.max_wall_s is not None
                     and self.run_seconds is not None
