@@ -132,7 +132,7 @@ def wall_stopped(run: Path) -> dict | None:
         total = flat_config(json.loads((run / "config.json").read_text()))["total_frames"]
         if int(summary.get("env_frames", 0)) >= int(total):
             return None
-    except (OSError, ValueError, KeyError, TypeError):
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         pass
     return summary
 

@@ -55,6 +55,7 @@ from torchrl_lapal.envs import is_arm_reach, make_base_env, make_success_fn
 from torchrl_lapal.trainers import (
     EvalCurve,
     OffPolicyLoop,
+    ScalarMeans,
     build_imitation,
     collector_from_config,
     evaluate_episodes,
@@ -344,10 +345,15 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         if cfg.run.save_replay:
             save_replay_buffer(replay, run / "replay", frames=loop.frames)
 
+    log_means = cfg.logger.every_frames is not None and logger is not None
+    if log_means:
+        updater.metric_means = ScalarMeans()
+
     def on_log(loop: OffPolicyLoop, sac_means: dict[str, float]) -> None:
         """The training scalars as means over the updates since the last log."""
         metrics = {f"sac/{k}": v for k, v in sac_means.items()}
-        metrics.update({f"discriminator/{k}": v for k, v in updater.metric_means.pop().items()})
+        disc_means = updater.metric_means.pop() if updater.metric_means is not None else {}
+        metrics.update({f"discriminator/{k}": v for k, v in disc_means.items()})
         log(logger, metrics, loop.frames)
 
     loop = OffPolicyLoop(
@@ -362,7 +368,7 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         restored_rows=restored,
         utd=cfg.sac.utd,
         eval_every_frames=cfg.eval.every_frames,
-        on_log=on_log if cfg.logger.every_frames is not None and logger is not None else None,
+        on_log=on_log if log_means else None,
         log_every_frames=cfg.logger.every_frames,
         max_wall_s=cfg.collector.max_wall_s,
         run_seconds=run_seconds,

@@ -99,6 +99,23 @@ def test_on_log_gets_the_mean_losses_of_the_updates_since_the_last_call():
         (80, {"loss": 75.0, "sub/x": 75.0}),
     ]
     assert loop.loss_means.count == 0 and loop.losses["loss"] == 80.0
+    # Every 30 frames: logs at 30 and 60, and the updates after 60 when the loop ends.
+    calls.clear()
+    OffPolicyLoop(
+        _Collector(8, 10),
+        lambda data: None,
+        lambda f: TensorDict({"loss": torch.tensor(float(f))}),
+        lambda loop: None,
+        frames=0,
+        total_frames=80,
+        learning_starts=20,
+        utd=0.5,
+        eval_every_frames=100,
+        on_log=lambda loop, means: calls.append((loop.frames, means)),
+        log_every_frames=30,
+        progress=False,
+    ).run()
+    assert calls == [(30, {"loss": 25.0}), (60, {"loss": 50.0}), (80, {"loss": 75.0})]
     with pytest.raises(ValueError, match="log_every_frames"):
         OffPolicyLoop(
             None,

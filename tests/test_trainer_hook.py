@@ -21,7 +21,7 @@ from torchrl_lapal import (
     LatentActionTransform,
 )
 from torchrl_lapal.modules.sac import make_sac_actor, make_sac_critic
-from torchrl_lapal.trainers import AdversarialRewardUpdater, DiscriminatorHook
+from torchrl_lapal.trainers import AdversarialRewardUpdater, DiscriminatorHook, ScalarMeans
 
 N, OBS, LAT = 4, 14, 2
 
@@ -69,6 +69,34 @@ def test_schedule_counts_updates_per_frames():
     )
     fresh.load_state_dict(state)
     assert fresh.num_updates == 4
+
+
+def test_metric_means_average_the_updates_between_pops():
+    disc = Discriminator(OBS, N, num_cells=(8,))
+    updater = AdversarialRewardUpdater(
+        DiscriminatorLoss(disc),
+        torch.optim.Adam(disc.parameters(), 1e-2),
+        _expert_buffer(),
+        DiscriminatorReward(disc),
+        update_every_frames=10,
+    )
+    batch = TensorDict(
+        {"observation": torch.randn(32, OBS), "action": torch.rand(32, N)}, batch_size=[32]
+    )
+    updater.maybe_update(batch, 10)
+    assert updater.metric_means is None  # off unless a caller asks for it
+    updater.metric_means = ScalarMeans()
+    for rounds in ((20, 30, 40), (50, 60)):
+        seen = []
+        for frames in rounds:
+            updater.maybe_update(batch, frames)
+            seen.append(updater.last_metrics.clone())
+        means = updater.metric_means.pop()
+        assert set(means) == set(seen[0].keys()) and "loss_discriminator" in means
+        for key, value in means.items():
+            expected = torch.stack([s[key].float().mean() for s in seen]).mean()
+            assert value == pytest.approx(float(expected), rel=1e-5)
+    assert updater.metric_means.pop() == {}
 
 
 def test_learning_rate_decays_linearly_with_the_frames_each_update_is_due_at():

@@ -114,9 +114,9 @@ class AdversarialRewardUpdater(CompiledStep):
     Attributes:
         reward_action_key: the agent action key the discriminator and the reward read
             (``agent_action_key``).
-        metric_means: a :class:`~torchrl_lapal.trainers.ScalarMeans` of the
-            metrics of every update since its last ``pop()`` (``last_metrics`` holds the
-            latest update's alone).
+        metric_means: ``None`` (the default), or a :class:`~torchrl_lapal.trainers.ScalarMeans`
+            a caller sets to collect the metrics of every update, to read as means with
+            ``pop()`` (``last_metrics`` holds the latest update's alone).
 
     Examples:
         >>> import torch
@@ -180,7 +180,7 @@ class AdversarialRewardUpdater(CompiledStep):
         self.max_updates_per_call = max_updates_per_call
         self.num_updates = 0
         self.last_metrics: TensorDictBase | None = None
-        self.metric_means = ScalarMeans()
+        self.metric_means: ScalarMeans | None = None
         if reward_model is None and isinstance(reward_transform, DiscriminatorReward):
             reward_model = reward_transform
         #: The :class:`DiscriminatorReward` whose ``reward`` a compiled SAC step computes.
@@ -267,7 +267,8 @@ class AdversarialRewardUpdater(CompiledStep):
             out = self._eager_update(tensors)
         self.num_updates += 1
         self.last_metrics = out.detach()
-        self.metric_means.add(self.last_metrics)
+        if self.metric_means is not None:
+            self.metric_means.add(self.last_metrics)
         return out
 
     def _eager_update(self, tensors: tuple[Tensor, ...]) -> TensorDictBase:

@@ -816,6 +816,7 @@ FLAT_NAMES = {
     ("eval", "every_frames"): "eval_every_frames",
     ("eval", "episodes"): "eval_episodes",
     ("logger", "backend"): "logger",
+    ("logger", "every_frames"): "log_every_frames",
     ("run", "dir"): "run_dir",
     ("run", "name"): "exp_name",
 }

@@ -38,8 +38,13 @@ class ScalarMeans:
             return
         for key, value in values.items(include_nested=True, leaves_only=True):
             name = "/".join(key) if isinstance(key, tuple) else key
-            value = value.detach().float().mean()
-            self._sums[name] = self._sums[name] + value if name in self._sums else value
+            value = value.detach().float()
+            if value.ndim:
+                value = value.mean()
+            if name in self._sums:
+                self._sums[name] += value
+            else:  # a copy: a compiled step may hand out buffers its next call overwrites
+                self._sums[name] = value.clone()
             self._counts[name] = self._counts.get(name, 0) + 1
         self.count += 1
 

@@ -179,10 +179,11 @@ class OffPolicyLoop:
         update: one update (``update(frames)`` returns its losses).
         on_evaluate: called at every evaluation point with the loop (``frames``,
             ``losses``, ``bar``); returning ``True`` stops the loop early.
-        on_log: called every ``log_every_frames`` env frames, once updates have run, as
-            ``on_log(loop, means)``: ``means`` maps each loss to its mean over the updates
-            since the previous call (``loop.losses`` holds the last update's alone).
-            Defaults to ``None``: no such calls.
+        on_log: called as ``on_log(loop, means)`` after the first batch at or past each
+            multiple of ``log_every_frames`` env frames, and once more when the loop ends
+            (budget, early stop or wall time), whenever updates ran since the previous call:
+            ``means`` maps each loss to its mean over those updates (``loop.losses`` holds
+            the last update's alone). Defaults to ``None``: no such calls.
 
     Keyword Args:
         frames: env frames already collected (a resumed run's count).
@@ -335,6 +336,8 @@ class OffPolicyLoop:
                     if out_of_time:
                         self.stopped_by_time = True
                         break
+            if self.on_log is not None and self.loss_means.count:  # the updates since the last
+                self.on_log(self, self.loss_means.pop())
         finally:
             self.bar.close()
             if self.collector is not None:
