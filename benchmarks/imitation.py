@@ -147,16 +147,23 @@ def max_wall_s(overrides: list[str]) -> float | None:
     return value
 
 
+def run_state(run: Path) -> tuple[bool, dict | None]:
+    """``(finished, stopped)`` of a run folder: finished when it holds a summary that the
+    clock did not stop short; ``stopped`` is :func:`wall_stopped`'s summary (or None)."""
+    stopped = wall_stopped(run)
+    return stopped is None and (run / "summary.json").is_file(), stopped
+
+
 def finished(run: Path) -> bool:
     """Whether a run folder holds a finished run: a summary, not one stopped by the clock."""
-    return (run / "summary.json").is_file() and wall_stopped(run) is None
+    return run_state(run)[0]
 
 
 def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen | None:
     name = f"{env}__{algo}__{seed}"
     run = out / "runs" / name
-    stopped = wall_stopped(run)
-    if stopped is None and (run / "summary.json").is_file():  # finished
+    done, stopped = run_state(run)
+    if done:
         return None
     if stopped is not None:
         spent = float(stopped.get("total_wall_s", stopped.get("wall_s", 0.0)))
@@ -258,8 +265,8 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
         curves += _run_curve(summary.parent, row["env"], row["algo"], row["seed"], True)
     for eval_csv in sorted((out / "runs").glob("*/eval.csv")):
         run = eval_csv.parent
-        stopped = wall_stopped(run)
-        if stopped is None and (run / "summary.json").is_file():  # finished: done above
+        done, stopped = run_state(run)
+        if done:  # in the loop above
             continue
         if stopped is not None:  # its summary says what it ran
             env, seed, algo = (

@@ -74,12 +74,13 @@ def test_resumed_runs_start_updating_at_once_only_with_their_buffer():
     assert start(500, resumed=True, restored_rows=0, init_random_frames=100) == 600
 
 
-def test_on_log_gets_the_mean_losses_of_the_updates_since_the_last_call():
-    collector, calls = _Collector(8, 10), []
+def _logged(update, log_every_frames):
+    """Runs 8 batches of 10 frames (updates from 20 frames, 0.5 per frame) with ``on_log``."""
+    calls = []
     loop = OffPolicyLoop(
-        collector,
+        _Collector(8, 10),
         lambda data: None,
-        lambda f: TensorDict({"loss": torch.tensor(float(f)), "sub": {"x": torch.ones(2) * f}}),
+        update,
         lambda loop: None,
         frames=0,
         total_frames=80,
@@ -87,9 +88,16 @@ def test_on_log_gets_the_mean_losses_of_the_updates_since_the_last_call():
         utd=0.5,
         eval_every_frames=100,
         on_log=lambda loop, means: calls.append((loop.frames, means)),
-        log_every_frames=20,
+        log_every_frames=log_every_frames,
         progress=False,
     ).run()
+    return loop, calls
+
+
+def test_on_log_gets_the_mean_losses_of_the_updates_since_the_last_call():
+    loop, calls = _logged(
+        lambda f: TensorDict({"loss": torch.tensor(float(f)), "sub": {"x": torch.ones(2) * f}}), 20
+    )
     # 5 updates per batch from 20 frames on, each losing its frame count: a log every 20
     # frames averages the batches since the last (none before updates start at 20 frames).
     assert calls == [
@@ -100,21 +108,7 @@ def test_on_log_gets_the_mean_losses_of_the_updates_since_the_last_call():
     ]
     assert loop.loss_means.count == 0 and loop.losses["loss"] == 80.0
     # Every 30 frames: logs at 30 and 60, and the updates after 60 when the loop ends.
-    calls.clear()
-    OffPolicyLoop(
-        _Collector(8, 10),
-        lambda data: None,
-        lambda f: TensorDict({"loss": torch.tensor(float(f))}),
-        lambda loop: None,
-        frames=0,
-        total_frames=80,
-        learning_starts=20,
-        utd=0.5,
-        eval_every_frames=100,
-        on_log=lambda loop, means: calls.append((loop.frames, means)),
-        log_every_frames=30,
-        progress=False,
-    ).run()
+    _, calls = _logged(lambda f: TensorDict({"loss": torch.tensor(float(f))}), 30)
     assert calls == [(30, {"loss": 25.0}), (60, {"loss": 50.0}), (80, {"loss": 75.0})]
     with pytest.raises(ValueError, match="log_every_frames"):
         OffPolicyLoop(
