@@ -2,8 +2,8 @@
 
 Runs one Hydra seed sweep of ``examples/lapal_sac.py`` (``--multirun seed=0,1,2``) per
 (N, algo) as separate processes (``--jobs`` at a time, each with ``threads`` torch
-threads), leaving out seeds whose ``summary.json`` already exists (so an interrupted
-sweep resumes), then writes:
+threads), leaving out finished seeds (a ``summary.json`` not stopped short by
+``collector.max_wall_s``; so an interrupted sweep resumes), then writes:
 
 * ``<out>/results.csv``: one row per run (summary fields);
 * ``<out>/curves.csv``: every evaluation of every run (tidy);
@@ -24,18 +24,20 @@ import sys
 import time
 from pathlib import Path
 
-from imitation import ALGO_OPTIONS, example_command, write_tidy  # benchmarks/ is on sys.path
+from imitation import (  # benchmarks/ is on sys.path
+    ALGO_OPTIONS,
+    example_command,
+    finished,
+    write_tidy,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_seeds(out: Path, n: int, algo: str, seeds: list[int], args) -> subprocess.Popen | None:
     """One Hydra ``--multirun`` of ``examples/lapal_sac.py`` over the seeds not finished yet."""
-    todo = [
-        s
-        for s in seeds
-        if not (out / "runs" / f"ArmReach-{n}__{algo}__{s}" / "summary.json").is_file()
-    ]
+    # A run that collector.max_wall_s stopped short has a summary but is not finished.
+    todo = [s for s in seeds if not finished(out / "runs" / f"ArmReach-{n}__{algo}__{s}")]
     if not todo:
         return None
     name = f"ArmReach-{n}__{algo}__${{seed}}"  # Hydra fills in each run's seed

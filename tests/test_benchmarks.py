@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import subprocess
@@ -216,6 +217,26 @@ def test_runs_stopped_by_the_wall_clock_are_unfinished_and_resumed(tmp_path, mon
     out = capsys.readouterr().out  # resumed (the larger limit), then left as it is
     assert "400 frames after 9 s: resuming it" in out and "no checkpoint.pt" in out
     assert (runs[1] / "eval.csv").is_file()
+
+
+def test_arm_reach_sweep_reruns_seeds_the_wall_clock_stopped_short(tmp_path, monkeypatch):
+    """``arm_reach_table.py`` leaves out finished seeds only, not those stopped by the clock."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import arm_reach_table
+
+    for seed, frames, stopped in ((0, 1000, False), (1, 400, True)):  # seed 2: no run yet
+        run = tmp_path / "runs" / f"ArmReach-2__lapal__{seed}"
+        run.mkdir(parents=True)
+        (run / "config.json").write_text(json.dumps({"collector": {"total_frames": 1000}}))
+        summary = {"env_frames": frames, "stopped_by_max_wall_s": stopped}
+        (run / "summary.json").write_text(json.dumps(summary))
+    launched = []
+    monkeypatch.setattr(arm_reach_table.subprocess, "Popen", lambda cmd, **kw: launched.append(cmd))
+    args = argparse.Namespace(frames=1000, eval_every=500, threads=1, overrides=[])
+    arm_reach_table.run_seeds(tmp_path, 2, "lapal", [0, 1, 2], args)
+    assert len(launched) == 1 and "seed=1,2" in launched[0]
+    assert arm_reach_table.run_seeds(tmp_path, 2, "lapal", [0], args) is None
+    assert len(launched) == 1
 
 
 def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path, capsys):
