@@ -35,6 +35,11 @@ expert batches where its runs' training logs are present, and each seed's mean o
 evaluations after frame 0 in each folder, up to the earlier of the two last ones.
 Extra ``group.key=value`` arguments after ``run``'s options go to ``examples/lapal_sac.py``
 (Hydra overrides, e.g. ``discriminator.gradient_penalty=10``).
+``scalars --out <folder> [--runs NAME ...]`` writes ``<out>/scalars/<run>.png`` (the
+normalized evaluation return above the run's logged training scalars) and
+``<out>/scalars/<run>.md`` (per evaluation, each scalar's mean over the values logged
+since the previous one); with ``logger.every_frames`` those values are means over the
+updates in between, so the table shows what went before a fall.
 """
 
 from __future__ import annotations
@@ -670,6 +675,47 @@ def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> N
     plt.close(fig)
 
 
+def cmd_scalars(args) -> None:
+    """Per run: its training scalars under its evaluations (figure), and their means between
+    evaluations beside each evaluation's normalized return (table)."""
+    from torchrl_lapal.viz import DEFAULT_PANELS, plot_training_scalars, read_eval_csv, read_scalars
+
+    runs = [args.out / "runs" / name for name in args.runs] if args.runs else None
+    if runs is None:
+        runs = sorted(p.parents[1] for p in (args.out / "runs").glob("*/logs/scalars"))
+    if not runs:
+        raise SystemExit(f"no run under {args.out / 'runs'} has CSV training scalars")
+    (args.out / "scalars").mkdir(exist_ok=True)
+    names = [n for panel in DEFAULT_PANELS for n in panel]
+    for run in runs:
+        try:
+            scalars, evals = read_scalars(run / "logs"), read_eval_csv(run / "eval.csv")
+        except (OSError, ValueError) as err:
+            raise SystemExit(f"{run}: {err}") from err
+        shown = [n for n in names if n in scalars]
+        png = plot_training_scalars(run, args.out / "scalars" / f"{run.name}.png")
+        lines = [
+            f"`{run.name}`: the normalized return of each evaluation, then each training "
+            "scalar's mean over the values logged after the previous evaluation up to and "
+            "including this one (in brackets: how many values).",
+            "",
+            "| frames | normalized return | " + " | ".join(shown) + " |",
+            "|" + "---|" * (len(shown) + 2),
+        ]
+        previous = -1.0
+        for frames, norm in zip(evals["env_frames"], evals["normalized_return"]):
+            cells = [frames_label(int(frames)), f"{norm:.3f}"]
+            for name in shown:
+                steps, values = scalars[name]
+                window = [v for st, v in zip(steps, values) if previous < st <= frames]
+                cells.append(f"{statistics.mean(window):.4g} ({len(window)})" if window else "")
+            lines.append("| " + " | ".join(cells) + " |")
+            previous = frames
+        lines += ["", f"Figure: `{png.name}`.", ""]
+        (args.out / "scalars" / f"{run.name}.md").write_text("\n".join(lines))
+        print(f"wrote {png} and {png.with_suffix('.md')}")
+
+
 def parser() -> argparse.ArgumentParser:
     """The command line of ``run`` and ``report``."""
     p = argparse.ArgumentParser(
@@ -712,12 +758,19 @@ def parser() -> argparse.ArgumentParser:
         metavar=("OUT", "AGAINST"),
         help="column names of the two folders",
     )
+    t = sub.add_parser(
+        "scalars", help="training scalars of runs beside their evaluations (<out>/scalars/)"
+    )
+    t.add_argument("--out", type=Path, required=True)
+    t.add_argument("--runs", nargs="*", default=None, help="run folder names (default: all)")
     return p
 
 
 def main(argv=None) -> None:
     args = parser().parse_args(argv)
-    {"run": cmd_run, "report": cmd_report, "compare": cmd_compare}[args.command](args)
+    commands = {"run": cmd_run, "report": cmd_report, "compare": cmd_compare}
+    commands["scalars"] = cmd_scalars
+    commands[args.command](args)
 
 
 if __name__ == "__main__":

@@ -239,6 +239,23 @@ def test_arm_reach_sweep_reruns_seeds_the_wall_clock_stopped_short(tmp_path, mon
     assert len(launched) == 1
 
 
+def test_scalars_tabulates_each_scalars_mean_since_the_previous_evaluation(tmp_path):
+    run = tmp_path / "runs" / "E__lapal__0"
+    scalars = run / "logs" / "scalars" / "sac"
+    scalars.mkdir(parents=True)
+    (scalars / "alpha.csv").write_text("100,1.0\n200,3.0\n300,5.0\n400,8.0\n")
+    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.1\n200,0.4\n400,0.2\n")
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "imitation.py"), "scalars"]
+    proc = subprocess.run([*cmd, "--out", str(tmp_path)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = (tmp_path / "scalars" / "E__lapal__0.md").read_text().splitlines()
+    assert rows[2] == "| frames | normalized return | sac/alpha |"
+    assert rows[4:7] == ["| 0 | 0.100 |  |", "| 200 | 0.400 | 2 (2) |", "| 400 | 0.200 | 6.5 (2) |"]
+    assert (tmp_path / "scalars" / "E__lapal__0.png").stat().st_size > 5000
+    proc = subprocess.run([*cmd, "--out", str(tmp_path / "none")], capture_output=True, text=True)
+    assert proc.returncode != 0 and "has CSV training scalars" in proc.stderr
+
+
 def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path, capsys):
     """``benchmarks/reevaluate.py``: at the run's evaluation seed it reproduces eval.csv."""
     name = "ArmReach-4__lapal__0"

@@ -49,3 +49,49 @@ def test_render_episodes_writes_a_frame_grid_and_a_gif(tmp_path):
     width, height = (int(v) for v in size.strip("( ").split(","))
     assert width > height  # one row per policy, three snapshot columns
     assert int(frames) >= 3  # an animation: every 4th of the episode's 12-13 frames
+
+
+def _log_run(run: Path) -> None:
+    """A run folder as the training scripts leave it: TorchRL's CSVLogger scalars, eval.csv."""
+    from torchrl.record.loggers import CSVLogger
+
+    logger = CSVLogger(exp_name="logs", log_dir=str(run))
+    for step in (100, 200, 300, 400):
+        logger.log_scalar("sac/alpha", 0.1 * step, step=step)
+        logger.log_scalar("discriminator/accuracy_agent", step / 1000, step=step)
+    logger.log_scalar("eval/normalized_return", 0.5, step=400)
+    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.1\n200,0.4\n400,0.2\n")
+
+
+def test_read_scalars_reads_torchrls_csv_logger_by_nested_name(tmp_path):
+    from torchrl_lapal.viz import read_scalars
+
+    _log_run(tmp_path)
+    (tmp_path / "logs" / "scalars" / "sac" / "alpha.csv").open("a").write("500,0.")  # torn
+    scalars = read_scalars(tmp_path / "logs")
+    assert sorted(scalars) == [
+        "discriminator/accuracy_agent",
+        "eval/normalized_return",
+        "sac/alpha",
+    ]
+    assert scalars["sac/alpha"][0] == [100.0, 200.0, 300.0, 400.0, 500.0]
+    assert scalars["sac/alpha"][1][:4] == pytest.approx([10.0, 20.0, 30.0, 40.0])
+    assert read_scalars(tmp_path / "logs" / "scalars") == scalars
+    with pytest.raises(FileNotFoundError, match=r"logger\.backend=csv"):
+        read_scalars(tmp_path / "nothing")
+
+
+def test_plot_training_scalars_draws_the_logged_panels_or_says_none_were(tmp_path):
+    from PIL import Image
+
+    from torchrl_lapal.viz import plot_training_scalars
+
+    _log_run(tmp_path)
+    png = plot_training_scalars(tmp_path, tmp_path / "s.png")
+    two = Image.open(png).size  # evaluations and two logged panels of the defaults
+    one = Image.open(
+        plot_training_scalars(tmp_path, tmp_path / "one.png", panels=(("sac/alpha", "sac/x"),))
+    ).size
+    assert two[0] == one[0] and two[1] > one[1]
+    with pytest.raises(ValueError, match="logged none of"):
+        plot_training_scalars(tmp_path, tmp_path / "x.png", panels=(("sac/entropy",),))

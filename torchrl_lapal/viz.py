@@ -1,11 +1,29 @@
-"""Plots: learning curves from the ``eval.csv`` files the training scripts write, rendered episodes."""
+"""Plots: learning curves from the ``eval.csv`` files the training scripts write, the training
+scalars of their CSV logs, rendered episodes."""
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
 
-__all__ = ["plot_learning_curve", "read_eval_csv", "render_episodes"]
+__all__ = [
+    "plot_learning_curve",
+    "plot_training_scalars",
+    "read_eval_csv",
+    "read_scalars",
+    "render_episodes",
+]
+
+# The panels of plot_training_scalars by default: names in one tuple share a panel.
+DEFAULT_PANELS: tuple[tuple[str, ...], ...] = (
+    ("discriminator/accuracy_agent", "discriminator/accuracy_expert"),
+    ("discriminator/logits_agent", "discriminator/logits_expert"),
+    ("sac/loss_qvalue",),
+    ("sac/loss_actor",),
+    ("sac/alpha",),
+    ("sac/entropy",),
+    ("sac/expert_bc_mse",),
+)
 
 
 def read_eval_csv(path: str | Path) -> dict[str, list[float]]:
@@ -52,6 +70,96 @@ def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, *, title: str
         handles, labels = handles + h, labels + lab
     ax.legend(handles, labels, loc="best")
     ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    fig.savefig(out_png)
+    plt.close(fig)
+    return out_png
+
+
+def read_scalars(log_dir: str | Path) -> dict[str, tuple[list[float], list[float]]]:
+    """The scalars a CSV logger wrote, as ``{name: (env frames, values)}``.
+
+    ``log_dir`` is the logger's folder (a run's ``logs``, with ``scalars/`` under it) or that
+    ``scalars/`` folder itself. TorchRL's ``CSVLogger`` writes one ``<name>.csv`` of
+    ``step,value`` rows per scalar, a nested name such as ``sac/alpha`` as a sub-folder; the
+    training scripts log with the env frame count as the step.
+    """
+    root = Path(log_dir)
+    if (root / "scalars").is_dir():
+        root = root / "scalars"
+    if not root.is_dir():
+        raise FileNotFoundError(
+            f"{log_dir} holds no CSV scalars (a run logs them with logger.backend=csv)"
+        )
+    scalars = {}
+    for path in sorted(root.rglob("*.csv")):
+        steps, values = [], []
+        with open(path, newline="") as f:
+            for row in csv.reader(f):
+                if len(row) != 2:
+                    continue
+                try:
+                    step, value = float(row[0]), float(row[1])
+                except ValueError:  # a header or a torn last line
+                    continue
+                steps.append(step)
+                values.append(value)
+        if steps:
+            scalars[path.relative_to(root).with_suffix("").as_posix()] = (steps, values)
+    if not scalars:
+        raise ValueError(f"{root} holds no scalar rows")
+    return scalars
+
+
+def plot_training_scalars(
+    run_dir: str | Path,
+    out_png: str | Path,
+    *,
+    panels: tuple[tuple[str, ...], ...] = DEFAULT_PANELS,
+    title: str = "",
+) -> Path:
+    """The normalized evaluation return above the training scalars of a run, on one env-frame axis.
+
+    ``run_dir`` is a run folder of the training scripts (its ``eval.csv`` and CSV logs under
+    ``logs/``). One panel per tuple of scalar names (see :func:`read_scalars`); panels whose
+    scalars the run did not log are left out. Read with ``logger.every_frames``, which logs
+    the scalars as means over the updates in between, to see what goes before a fall of
+    the evaluation return.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run = Path(run_dir)
+    scalars = read_scalars(run / "logs")
+    shown = [p for p in panels if any(name in scalars for name in p)]
+    if not shown:
+        raise ValueError(
+            f"{run} logged none of {sorted({n for p in panels for n in p})}; "
+            f"it has {sorted(scalars)}"
+        )
+    evals = read_eval_csv(run / "eval.csv") if (run / "eval.csv").is_file() else None
+    rows = len(shown) + (evals is not None)
+    fig, axes = plt.subplots(rows, 1, figsize=(7, 1.6 * rows + 0.6), dpi=110, sharex=True)
+    axes = list(axes) if rows > 1 else [axes]
+    if evals is not None:
+        ax = axes.pop(0)
+        key = "normalized_return" if "normalized_return" in evals else "return_mean"
+        ax.plot(evals["env_frames"], evals[key], marker="o", color="k", ms=3)
+        ax.set_ylabel(key.replace("_", " "), fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.set_title(title or run.name, fontsize=9)
+    for ax, panel in zip(axes, shown):
+        for name in panel:
+            if name in scalars:
+                steps, values = scalars[name]
+                ax.plot(steps, values, label=name.rsplit("/", 1)[-1], lw=1)
+        ax.set_ylabel(panel[0].rsplit("/", 1)[0], fontsize=8)
+        ax.legend(fontsize=7, loc="best")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("env frames")
     fig.tight_layout()
     out_png = Path(out_png)
     fig.savefig(out_png)
