@@ -2,8 +2,8 @@
 
 Runs one Hydra seed sweep of ``examples/lapal_sac.py`` (``--multirun seed=0,1,2``) per
 (N, algo) as separate processes (``--jobs`` at a time, each with ``threads`` torch
-threads), leaving out finished seeds (a ``summary.json`` not stopped short by
-``collector.max_wall_s``; so an interrupted sweep resumes), then writes:
+threads), leaving out finished seeds (so an interrupted sweep resumes; seeds that
+``collector.max_wall_s`` stopped short are resumed where the limit leaves room), then writes:
 
 * ``<out>/results.csv``: one row per run (summary fields);
 * ``<out>/curves.csv``: every evaluation of every run (tidy);
@@ -26,25 +26,39 @@ from pathlib import Path
 
 from imitation import (  # benchmarks/ is on sys.path
     ALGO_OPTIONS,
+    continue_stopped,
     example_command,
-    finished,
+    run_state,
     write_tidy,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_seeds(out: Path, n: int, algo: str, seeds: list[int], args) -> subprocess.Popen | None:
-    """One Hydra ``--multirun`` of ``examples/lapal_sac.py`` over the seeds not finished yet."""
-    # A run that collector.max_wall_s stopped short has a summary but is not finished.
-    todo = [s for s in seeds if not finished(out / "runs" / f"ArmReach-{n}__{algo}__{s}")]
-    if not todo:
-        return None
+def sweeps(out: Path, n: int, algo: str, seeds: list[int], args) -> list[tuple[list[str], Path]]:
+    """The Hydra ``--multirun`` sweeps of ``examples/lapal_sac.py`` (command, log file) over the
+    seeds not finished yet: one that starts them over (a sweep is short; their folders may
+    hold a partial run), and one that resumes those ``collector.max_wall_s`` stopped short
+    where the command's limit leaves room (as ``imitation.py run`` does)."""
+    fresh, resumed = [], []
+    for s in seeds:
+        run = out / "runs" / f"ArmReach-{n}__{algo}__{s}"
+        done, stopped = run_state(run)
+        if stopped is not None:
+            if continue_stopped(run, stopped, args.overrides):
+                resumed.append(s)
+        elif not done:
+            fresh.append(s)
     name = f"ArmReach-{n}__{algo}__${{seed}}"  # Hydra fills in each run's seed
-    # Unfinished seeds start over (a sweep is short; their folders may hold a partial run).
-    cmd = example_command(f"ArmReach-{n}", algo, todo, out, name, args, "run.overwrite=true")
-    log = open(out / "runs" / f"ArmReach-{n}__{algo}.log", "w")  # noqa: SIM115 - closed with the process
-    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+    todo = []
+    for group, extra, tag in (
+        (fresh, "run.overwrite=true", ""),
+        (resumed, "run.resume=true", ".resume"),
+    ):
+        if group:
+            cmd = example_command(f"ArmReach-{n}", algo, group, out, name, args, extra)
+            todo.append((cmd, out / "runs" / f"ArmReach-{n}__{algo}{tag}.log"))
+    return todo
 
 
 def write_outputs(out: Path, args) -> None:
@@ -132,15 +146,14 @@ def main() -> None:
     started: list[subprocess.Popen] = []
     t0 = time.time()
     for n, algo in todo:  # each (N, algo) sweeps its seeds in one process, --jobs at a time
-        while len(running) >= args.jobs:
-            running = [r for r in running if r.poll() is None]
-            time.sleep(2)
-        proc = run_seeds(args.out, n, algo, args.seeds, args)
-        if proc is not None:
-            print(
-                f"[{time.time() - t0:7.0f}s] started ArmReach-{n} {algo} seeds {args.seeds}",
-                flush=True,
-            )
+        for cmd, log_path in sweeps(args.out, n, algo, args.seeds, args):
+            while len(running) >= args.jobs:
+                running = [r for r in running if r.poll() is None]
+                time.sleep(2)
+            log = open(log_path, "w")  # noqa: SIM115 - closed with the process
+            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+            seeds = cmd[cmd.index("--multirun") + 1]
+            print(f"[{time.time() - t0:7.0f}s] started ArmReach-{n} {algo} {seeds}", flush=True)
             running.append(proc)
             started.append(proc)
     failed = [r for r in started if r.wait() != 0]

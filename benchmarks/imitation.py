@@ -164,27 +164,33 @@ def finished(run: Path) -> bool:
     return run_state(run)[0]
 
 
+def continue_stopped(run: Path, stopped: dict, overrides: list[str]) -> bool:
+    """Whether to resume a run that ``collector.max_wall_s`` stopped short (its summary
+    ``stopped``): only where the command's limit, which counts the whole run's wall time,
+    leaves room and a checkpoint is there to continue from. Says which, either way."""
+    spent = float(stopped.get("total_wall_s", stopped.get("wall_s", 0.0)))
+    limit = max_wall_s(overrides)
+    where = f"{run.name} was stopped by collector.max_wall_s at {stopped.get('env_frames')} frames"
+    if limit is not None and limit <= spent:
+        print(
+            f"note: {where} after {spent:.0f} s: left as it is; pass a "
+            f"collector.max_wall_s above {spent:.0f} to continue it",
+            flush=True,
+        )
+        return False
+    if not (run / "checkpoint.pt").is_file():  # e.g. a committed curve: never start over
+        print(f"note: {where} and has no checkpoint.pt to continue from: left as it is")
+        return False
+    print(f"note: {where} after {spent:.0f} s: resuming it", flush=True)
+    return True
+
+
 def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen | None:
     name = f"{env}__{algo}__{seed}"
     run = out / "runs" / name
     done, stopped = run_state(run)
-    if done:
+    if done or (stopped is not None and not continue_stopped(run, stopped, args.overrides)):
         return None
-    if stopped is not None:
-        spent = float(stopped.get("total_wall_s", stopped.get("wall_s", 0.0)))
-        limit = max_wall_s(args.overrides)
-        where = f"{name} was stopped by collector.max_wall_s at {stopped.get('env_frames')} frames"
-        if limit is not None and limit <= spent:  # the limit counts the whole run's wall time
-            print(
-                f"note: {where} after {spent:.0f} s: left as it is; pass a "
-                f"collector.max_wall_s above {spent:.0f} to continue it",
-                flush=True,
-            )
-            return None
-        if not (run / "checkpoint.pt").is_file():  # e.g. a committed curve: never start over
-            print(f"note: {where} and has no checkpoint.pt to continue from: left as it is")
-            return None
-        print(f"note: {where} after {spent:.0f} s: resuming it", flush=True)
     if (run / "checkpoint.pt").is_file():  # crashed or stopped by the clock: continue
         resume = ["run.resume=true"]
     else:  # crashed before its first checkpoint (or never started): start over
@@ -678,46 +684,65 @@ def plot(path: Path, curves: list[dict], envs: list[str], algos: list[str]) -> N
 def cmd_scalars(args) -> None:
     """Per run: its training scalars under its evaluations (figure), and their means between
     evaluations beside each evaluation's normalized return (table)."""
-    from torchrl_lapal.viz import DEFAULT_PANELS, plot_training_scalars, read_eval_csv, read_scalars
+    from torchrl_lapal.viz import plot_training_scalars, read_scalars
 
-    runs = [args.out / "runs" / name for name in args.runs] if args.runs else None
-    if runs is None:
+    named = args.runs is not None
+    if named:
+        runs = [args.out / "runs" / name for name in args.runs]
+    else:
         runs = sorted(p.parents[1] for p in (args.out / "runs").glob("*/logs/scalars"))
-    if not runs:
-        raise SystemExit(f"no run under {args.out / 'runs'} has CSV training scalars")
-    (args.out / "scalars").mkdir(exist_ok=True)
-    names = [n for panel in DEFAULT_PANELS for n in panel]
+    written = 0
     for run in runs:
         try:
-            scalars, evals = read_scalars(run / "logs"), read_eval_csv(run / "eval.csv")
+            scalars = read_scalars(run / "logs")
+            evals = read_csv(run / "eval.csv")
+            if not evals:
+                raise ValueError(f"{run / 'eval.csv'} holds no evaluations")
+            png = args.out / "scalars" / f"{run.name}.png"
+            png.parent.mkdir(parents=True, exist_ok=True)
+            plot_training_scalars(run, png)
         except (OSError, ValueError) as err:
-            raise SystemExit(f"{run}: {err}") from err
-        shown = [n for n in names if n in scalars]
-        png = plot_training_scalars(run, args.out / "scalars" / f"{run.name}.png")
+            if named:
+                raise SystemExit(f"{run}: {err}") from err
+            print(f"note: {run.name} left out: {err}", file=sys.stderr)
+            continue
+        # Every training scalar (the CVAE's pre-training, evaluations and counters aside).
+        shown = [n for n in sorted(scalars) if n.split("/", 1)[0] in ("sac", "discriminator")]
         lines = [
             f"`{run.name}`: the normalized return of each evaluation, then each training "
             "scalar's mean over the values logged after the previous evaluation up to and "
-            "including this one (in brackets: how many values).",
+            "including this one (in brackets: how many values; a logged mean whose updates "
+            "straddle an evaluation counts in the next row).",
             "",
             "| frames | normalized return | " + " | ".join(shown) + " |",
             "|" + "---|" * (len(shown) + 2),
         ]
         previous = -1.0
-        for frames, norm in zip(evals["env_frames"], evals["normalized_return"]):
-            cells = [frames_label(int(frames)), f"{norm:.3f}"]
+        for row in evals:
+            frames = float(row["env_frames"])
+            norm = row.get("normalized_return")
+            cells = [frames_label(int(frames)), f"{float(renormalized(row)):.3f}" if norm else ""]
             for name in shown:
                 steps, values = scalars[name]
                 window = [v for st, v in zip(steps, values) if previous < st <= frames]
                 cells.append(f"{statistics.mean(window):.4g} ({len(window)})" if window else "")
             lines.append("| " + " | ".join(cells) + " |")
             previous = frames
-        lines += ["", f"Figure: `{png.name}`.", ""]
-        (args.out / "scalars" / f"{run.name}.md").write_text("\n".join(lines))
+        lines += [
+            "",
+            f"Figure: `{png.name}`. Command: "
+            f"`python benchmarks/imitation.py {shlex.join(sys.argv[1:])}`",
+            "",
+        ]
+        png.with_suffix(".md").write_text("\n".join(lines))
         print(f"wrote {png} and {png.with_suffix('.md')}")
+        written += 1
+    if not written:
+        raise SystemExit(f"no run under {args.out / 'runs'} has CSV training scalars to show")
 
 
 def parser() -> argparse.ArgumentParser:
-    """The command line of ``run`` and ``report``."""
+    """The command line of ``run``, ``report``, ``compare`` and ``scalars``."""
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -762,14 +787,18 @@ def parser() -> argparse.ArgumentParser:
         "scalars", help="training scalars of runs beside their evaluations (<out>/scalars/)"
     )
     t.add_argument("--out", type=Path, required=True)
-    t.add_argument("--runs", nargs="*", default=None, help="run folder names (default: all)")
+    t.add_argument("--runs", nargs="+", default=None, help="run folder names (default: all)")
     return p
 
 
 def main(argv=None) -> None:
     args = parser().parse_args(argv)
-    commands = {"run": cmd_run, "report": cmd_report, "compare": cmd_compare}
-    commands["scalars"] = cmd_scalars
+    commands = {
+        "run": cmd_run,
+        "report": cmd_report,
+        "compare": cmd_compare,
+        "scalars": cmd_scalars,
+    }
     commands[args.command](args)
 
 

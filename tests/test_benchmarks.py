@@ -219,39 +219,60 @@ def test_runs_stopped_by_the_wall_clock_are_unfinished_and_resumed(tmp_path, mon
     assert (runs[1] / "eval.csv").is_file()
 
 
-def test_arm_reach_sweep_reruns_seeds_the_wall_clock_stopped_short(tmp_path, monkeypatch):
-    """``arm_reach_table.py`` leaves out finished seeds only, not those stopped by the clock."""
+def test_arm_reach_sweeps_resume_seeds_the_wall_clock_stopped_short(tmp_path, capsys):
+    """``arm_reach_table.py`` leaves out finished seeds, starts the others over and resumes
+    those ``collector.max_wall_s`` stopped short where the limit leaves room."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import arm_reach_table
 
-    for seed, frames, stopped in ((0, 1000, False), (1, 400, True)):  # seed 2: no run yet
-        run = tmp_path / "runs" / f"ArmReach-2__lapal__{seed}"
+    for seed, frames, stopped in ((0, 1000, False), (1, 400, True), (3, 300, True)):
+        run = tmp_path / "runs" / f"ArmReach-2__lapal__{seed}"  # seed 2: no run yet
         run.mkdir(parents=True)
         (run / "config.json").write_text(json.dumps({"collector": {"total_frames": 1000}}))
-        summary = {"env_frames": frames, "stopped_by_max_wall_s": stopped}
+        summary = {"env_frames": frames, "stopped_by_max_wall_s": stopped, "total_wall_s": 9.0}
         (run / "summary.json").write_text(json.dumps(summary))
-    launched = []
-    monkeypatch.setattr(arm_reach_table.subprocess, "Popen", lambda cmd, **kw: launched.append(cmd))
+    (tmp_path / "runs" / "ArmReach-2__lapal__1" / "checkpoint.pt").write_bytes(b"")
     args = argparse.Namespace(frames=1000, eval_every=500, threads=1, overrides=[])
-    arm_reach_table.run_seeds(tmp_path, 2, "lapal", [0, 1, 2], args)
-    assert len(launched) == 1 and "seed=1,2" in launched[0]
-    assert arm_reach_table.run_seeds(tmp_path, 2, "lapal", [0], args) is None
-    assert len(launched) == 1
+    (fresh, log), (resumed, resumed_log) = arm_reach_table.sweeps(
+        tmp_path, 2, "lapal", [0, 1, 2, 3], args
+    )
+    assert (
+        "seed=2" in fresh and "run.overwrite=true" in fresh and log.name == "ArmReach-2__lapal.log"
+    )
+    assert "seed=1" in resumed and "run.resume=true" in resumed
+    assert resumed_log.name == "ArmReach-2__lapal.resume.log"
+    assert "ArmReach-2__lapal__3 was stopped" in capsys.readouterr().out  # no checkpoint: kept
+    args.overrides = ["collector.max_wall_s=9"]  # no room left under the same limit
+    assert arm_reach_table.sweeps(tmp_path, 2, "lapal", [0, 1], args) == []
+    assert "collector.max_wall_s above 9" in capsys.readouterr().out
 
 
 def test_scalars_tabulates_each_scalars_mean_since_the_previous_evaluation(tmp_path):
     run = tmp_path / "runs" / "E__lapal__0"
-    scalars = run / "logs" / "scalars" / "sac"
-    scalars.mkdir(parents=True)
-    (scalars / "alpha.csv").write_text("100,1.0\n200,3.0\n300,5.0\n400,8.0\n")
-    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.1\n200,0.4\n400,0.2\n")
+    scalars = run / "logs" / "scalars"
+    (scalars / "sac").mkdir(parents=True)
+    (scalars / "sac" / "alpha.csv").write_text("100,1.0\n200,3.0\n300,5.0\n400,8.0\n")
+    (scalars / "cvae").mkdir()
+    (scalars / "cvae" / "kl.csv").write_text("0,1.0\n")  # pre-training: not in the table
+    evals = "env_frames,return_mean,expert_return,random_return,normalized_return\n"
+    evals += "0,1.0,11.0,1.0,0.0\n200,5.0,11.0,1.0,0.4\n400,3.0,11.0,1.0,0.2\n"
+    (run / "eval.csv").write_text(evals)
+    crashed = tmp_path / "runs" / "E__gail__0"  # logs made, nothing logged, no eval.csv
+    (crashed / "logs" / "scalars").mkdir(parents=True)
     cmd = [sys.executable, str(ROOT / "benchmarks" / "imitation.py"), "scalars"]
     proc = subprocess.run([*cmd, "--out", str(tmp_path)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "E__gail__0 left out" in proc.stderr
     rows = (tmp_path / "scalars" / "E__lapal__0.md").read_text().splitlines()
     assert rows[2] == "| frames | normalized return | sac/alpha |"
-    assert rows[4:7] == ["| 0 | 0.100 |  |", "| 200 | 0.400 | 2 (2) |", "| 400 | 0.200 | 6.5 (2) |"]
+    assert rows[4:7] == ["| 0 | 0.000 |  |", "| 200 | 0.400 | 2 (2) |", "| 400 | 0.200 | 6.5 (2) |"]
+    assert "Command: `python benchmarks/imitation.py scalars --out" in rows[-1]
     assert (tmp_path / "scalars" / "E__lapal__0.png").stat().st_size > 5000
+    assert not (tmp_path / "scalars" / "E__gail__0.md").exists()
+    proc = subprocess.run(
+        [*cmd, "--out", str(tmp_path), "--runs", "E__gail__0"], capture_output=True, text=True
+    )
+    assert proc.returncode != 0 and "no scalar rows yet" in proc.stderr  # named: an error
     proc = subprocess.run([*cmd, "--out", str(tmp_path / "none")], capture_output=True, text=True)
     assert proc.returncode != 0 and "has CSV training scalars" in proc.stderr
 

@@ -67,18 +67,25 @@ def test_read_scalars_reads_torchrls_csv_logger_by_nested_name(tmp_path):
     from torchrl_lapal.viz import read_scalars
 
     _log_run(tmp_path)
-    (tmp_path / "logs" / "scalars" / "sac" / "alpha.csv").open("a").write("500,0.")  # torn
+    alpha = tmp_path / "logs" / "scalars" / "sac" / "alpha.csv"
+    with alpha.open("a") as f:
+        f.write("500,0.")  # a write cut short: no newline
     scalars = read_scalars(tmp_path / "logs")
     assert sorted(scalars) == [
         "discriminator/accuracy_agent",
         "eval/normalized_return",
         "sac/alpha",
     ]
-    assert scalars["sac/alpha"][0] == [100.0, 200.0, 300.0, 400.0, 500.0]
-    assert scalars["sac/alpha"][1][:4] == pytest.approx([10.0, 20.0, 30.0, 40.0])
+    assert scalars["sac/alpha"] == ([100.0, 200.0, 300.0, 400.0], pytest.approx([10, 20, 30, 40]))
     assert read_scalars(tmp_path / "logs" / "scalars") == scalars
+    with alpha.open("a") as f:  # resumed from a checkpoint at 200 frames: 300 logged again
+        f.write("0\n300,-3.0\n")
+    assert read_scalars(tmp_path / "logs")["sac/alpha"] == ([100.0, 200.0, 300.0], [10, 20, -3])
     with pytest.raises(FileNotFoundError, match=r"logger\.backend=csv"):
-        read_scalars(tmp_path / "nothing")
+        read_scalars(tmp_path)  # a run folder, not its logs
+    (tmp_path / "empty" / "scalars").mkdir(parents=True)  # the logger made it, nothing logged
+    with pytest.raises(ValueError, match="no scalar rows yet"):
+        read_scalars(tmp_path / "empty")
 
 
 def test_plot_training_scalars_draws_the_logged_panels_or_says_none_were(tmp_path):

@@ -18,11 +18,18 @@ __all__ = [
 DEFAULT_PANELS: tuple[tuple[str, ...], ...] = (
     ("discriminator/accuracy_agent", "discriminator/accuracy_expert"),
     ("discriminator/logits_agent", "discriminator/logits_expert"),
+    (
+        "discriminator/loss_discriminator",
+        "discriminator/loss_gradient_penalty",
+        "discriminator/loss_encoder_consistency",
+    ),
     ("sac/loss_qvalue",),
     ("sac/loss_actor",),
     ("sac/alpha",),
     ("sac/entropy",),
+    ("sac/loss_alpha",),
     ("sac/expert_bc_mse",),
+    ("sac/loss_decoder",),
 )
 
 
@@ -82,11 +89,14 @@ def read_scalars(log_dir: str | Path) -> dict[str, tuple[list[float], list[float
 
     ``log_dir`` is the logger's folder (a run's ``logs``, with ``scalars/`` under it) or that
     ``scalars/`` folder itself. TorchRL's ``CSVLogger`` writes one ``<name>.csv`` of
-    ``step,value`` rows per scalar, a nested name such as ``sac/alpha`` as a sub-folder; the
-    training scripts log with the env frame count as the step.
+    ``step,value`` lines per scalar, a nested name such as ``sac/alpha`` as a sub-folder; the
+    training scripts log with the env frame count as the step. A last line without its
+    newline (a write cut short) is left out. The logger appends, so a run resumed from an
+    earlier checkpoint than its last log logs those frames again: where the steps go back,
+    the later values replace the earlier ones from that step on.
     """
     root = Path(log_dir)
-    if (root / "scalars").is_dir():
+    if root.name != "scalars":
         root = root / "scalars"
     if not root.is_dir():
         raise FileNotFoundError(
@@ -94,21 +104,23 @@ def read_scalars(log_dir: str | Path) -> dict[str, tuple[list[float], list[float
         )
     scalars = {}
     for path in sorted(root.rglob("*.csv")):
-        steps, values = [], []
-        with open(path, newline="") as f:
-            for row in csv.reader(f):
-                if len(row) != 2:
-                    continue
-                try:
-                    step, value = float(row[0]), float(row[1])
-                except ValueError:  # a header or a torn last line
-                    continue
-                steps.append(step)
-                values.append(value)
+        lines = path.read_text().split("\n")[:-1]  # the last piece: "" or a torn line
+        steps: list[float] = []
+        values: list[float] = []
+        for row in csv.reader(lines):
+            try:
+                step, value = float(row[0]), float(row[1])
+            except (IndexError, ValueError):  # not a step,value line (a header)
+                continue
+            while steps and steps[-1] >= step:  # logged again after a resume
+                steps.pop()
+                values.pop()
+            steps.append(step)
+            values.append(value)
         if steps:
             scalars[path.relative_to(root).with_suffix("").as_posix()] = (steps, values)
     if not scalars:
-        raise ValueError(f"{root} holds no scalar rows")
+        raise ValueError(f"{root} holds no scalar rows yet")
     return scalars
 
 
@@ -150,7 +162,7 @@ def plot_training_scalars(
         ax.plot(evals["env_frames"], evals[key], marker="o", color="k", ms=3)
         ax.set_ylabel(key.replace("_", " "), fontsize=8)
         ax.grid(alpha=0.3)
-        ax.set_title(title or run.name, fontsize=9)
+    fig.axes[0].set_title(title or run.name, fontsize=9)
     for ax, panel in zip(axes, shown):
         for name in panel:
             if name in scalars:
