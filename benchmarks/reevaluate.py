@@ -304,7 +304,8 @@ def main(argv: list[str] | None = None) -> None:
         if unknown:
             sys.exit(f"--runs {unknown}: no such finished run under {args.out}/runs")
         runs = [r for r in runs if r.name in args.runs]
-        rows = kept = earlier_rows(args.out, set(args.runs), args.episodes, args.seed_offset)
+        kept = earlier_rows(args.out, set(args.runs), args.episodes, args.seed_offset)
+        rows = list(kept)  # the re-evaluated runs' rows join rows, not kept
     torch.set_num_threads(args.threads)
     for run in sorted({e.parent for e in (args.out / "runs").glob("*/eval.csv")} - all_finished):
         print(f"skipped: {run} is unfinished (no summary.json)", file=sys.stderr)

@@ -338,7 +338,8 @@ def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path
         ("ArmReach-4__gail__7", "final"),
         (name, "final"),
     ]
-    assert "kept from an earlier run" in (tmp_path / "reevaluate.md").read_text()
+    kept = "(the rows of ArmReach-4__gail__7 kept from an earlier run of it)"  # and no other
+    assert kept in (tmp_path / "reevaluate.md").read_text()
     with pytest.raises(SystemExit, match="re-evaluated over 4 episodes"):
         reevaluate.main([*redo, "--episodes", "5"])
     with pytest.raises(SystemExit, match="no such finished run"):
