@@ -542,13 +542,33 @@ def _one_algo(
     return algo, seeds
 
 
-def _scalars(run: Path, name: str) -> dict[int, float]:
-    """A run's logged discriminator scalar (``logs/scalars/discriminator/<name>.csv``) by step."""
-    path = run / "logs" / "scalars" / "discriminator" / f"{name}.csv"
-    if not path.is_file():
+def _at_evaluations(run: Path, name: str, frames: list[int]) -> dict[int, float]:
+    """A run's logged discriminator scalar ``discriminator/<name>`` at its evaluation frames.
+
+    At each evaluation the value is the last one logged after the previous evaluation and
+    up to this one (the logger's mean over the updates since its previous line), so the
+    column is filled whether or not ``logger.every_frames`` divides the evaluation interval,
+    and left empty where nothing was logged in between. Read with
+    :func:`torchrl_lapal.viz.read_scalars` (torn last lines and resumed logs handled);
+    empty where the run logged no CSV scalars.
+    """
+    if not (run / "logs" / "scalars" / "discriminator" / f"{name}.csv").is_file():
         return {}
-    with open(path) as f:
-        return {int(float(step)): float(v) for step, v in csv.reader(f)}
+    from torchrl_lapal.viz import read_scalars  # torch: imported only for a run with logs
+
+    try:
+        steps, values = read_scalars(run / "logs")[f"discriminator/{name}"]
+    except (KeyError, ValueError):  # no rows in it yet
+        return {}
+    out, previous = {}, None
+    for frame in sorted(frames):
+        logged = [
+            v for s, v in zip(steps, values) if s <= frame and (previous is None or s > previous)
+        ]
+        if logged:
+            out[frame] = logged[-1]
+        previous = frame
+    return out
 
 
 def cmd_compare(args) -> None:
@@ -571,7 +591,10 @@ def cmd_compare(args) -> None:
     accuracy = {}  # this folder's discriminator accuracy at evaluation frames, where logged
     for seed in seeds:
         run = args.out / "runs" / f"{env}__{algo}__{seed}"
-        agent, expert = _scalars(run, "accuracy_agent"), _scalars(run, "accuracy_expert")
+        agent, expert = (
+            _at_evaluations(run, which, sorted(mine[seed]))
+            for which in ("accuracy_agent", "accuracy_expert")
+        )
         if agent:
             accuracy[seed] = (agent, expert)
     header = ["frames"]

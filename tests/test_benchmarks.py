@@ -484,8 +484,9 @@ def test_compare_tabulates_each_seed_beside_the_other_folders(tmp_path):
     finished(here, "lapal_task_aware", 1, "0,0.1\n100,0.4\n")
     logs = run / "logs" / "scalars" / "discriminator"
     logs.mkdir(parents=True)
-    (logs / "accuracy_agent.csv").write_text("100,0.9\n")
-    (logs / "accuracy_expert.csv").write_text("100,0.8\n")
+    # logged every 40 frames, evaluated every 50: the last line up to each evaluation
+    (logs / "accuracy_agent.csv").write_text("60,0.6\n100,0.9\n140,0.95\n170,0.99\n")
+    (logs / "accuracy_expert.csv").write_text("60,0.5\n100,0.8\n140,0.85\n150,0.")  # torn
     finished(there, "lapal_task_aware", 0, "0,0.0\n100,0.1\n200,0.7\n")
     finished(there, "lapal_task_aware", 2, "0,0.0\n")  # no seed 2 here: left out
     imitation.main(
@@ -496,7 +497,8 @@ def test_compare_tabulates_each_seed_beside_the_other_folders(tmp_path):
         "| frames | seed 0, new | seed 0, old | D accuracy agent / expert, new, seed 0 |" in table
     )
     assert "| 100 | 0.200 | 0.100 | 0.900 / 0.800 |" in table
-    assert "| 150 | 0.500 |  |  |" in table and "| 200 |  | 0.700 |  |" in table
+    assert "| 150 | 0.500 |  | 0.950 / 0.850 |" in table and "| 200 |  | 0.700 |  |" in table
+    assert "| 0 | 0.000 | 0.000 |  |" in table  # nothing logged up to frame 0
     assert "seed 1" not in table and "seed 2" not in table  # only the seeds both have
     # the mean after frame 0 stops at the earlier last evaluation (150 here, 200 there)
     assert "- seed 0, to 150: new 0.350 (2 evaluations), old 0.100 (1)" in table
