@@ -271,7 +271,10 @@ def test_readme_command_runs(command, tmp_path):
 
 # ---- the imitation presets ------------------------------------------------------------------
 
-IMITATION = sorted(p.stem for p in (CONFIGS / "imitation").glob("[!_]*.yaml"))
+IMITATION_FILES = sorted(p.stem for p in (CONFIGS / "imitation").glob("[!_]*.yaml"))
+# <env preset>_<variant>.yaml: a variant picked with imitation=<it>, not by env= alone
+VARIANTS = [p for p in IMITATION_FILES if "_" in p]
+IMITATION = [p for p in IMITATION_FILES if p not in VARIANTS]
 
 
 def _values(overrides: list[str]) -> dict:
@@ -289,6 +292,34 @@ def test_each_imitation_preset_applies_with_its_env_and_only_there(preset):
     assert _values([f"env={preset}", "cvae.iterations=7"])["cvae"]["iterations"] == 7
     assert with_preset["collector"]["total_frames"] >= 1_000_000
     assert preset in (ROOT / "docs" / "presets.md").read_text()
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_each_imitation_variant_is_its_env_preset_plus_its_own_changes(variant):
+    base = variant.split("_")[0]
+    assert base in IMITATION, "a variant of no env preset"
+    env = _values([f"env={base}"])
+    picked = _values([f"env={base}", f"imitation={variant}"])
+    assert picked != env
+    # every section the variant does not set is the env preset's
+    text = (CONFIGS / "imitation" / f"{variant}.yaml").read_text()
+    for section in env:
+        if f"\n{section}:" not in text:
+            assert picked[section] == env[section], section
+    assert f"imitation={variant}" in (ROOT / "docs" / "presets.md").read_text()
+
+
+def test_the_humanoid_variants_hold_the_measured_settings():
+    survival = _values(["env=Humanoid-v5", "imitation=Humanoid-v5_survival"])
+    assert survival["env"]["kwargs"] == {"terminate_when_unhealthy": True}
+    assert survival["discriminator"]["reward_form"] == "gail"
+    assert survival["sac"]["expert_bc_weight"] == 0.0
+    cloned = _values(["env=Humanoid-v5", "imitation=Humanoid-v5_bc_survival"])
+    assert cloned["sac"]["expert_bc_weight"] == 0.5
+    assert {k: v for k, v in cloned.items() if k != "sac"} == {
+        k: v for k, v in survival.items() if k != "sac"
+    }
+    assert cloned["cvae"] == _values(["env=Humanoid-v5"])["cvae"]  # the preset's CVAE budget
 
 
 def test_imitation_presets_hold_the_measured_settings():
