@@ -546,7 +546,8 @@ def _at_evaluations(run: Path, name: str, frames: list[int]) -> dict[int, float]
     """A run's logged discriminator scalar ``discriminator/<name>`` at its evaluation frames.
 
     At each evaluation the value is the last one logged after the previous evaluation and
-    up to this one (the logger's mean over the updates since its previous line), so the
+    up to this one (with ``logger.every_frames``, the mean over the updates since the
+    logger's previous line; without, the last update's value), so the
     column is filled whether or not ``logger.every_frames`` divides the evaluation interval,
     and left empty where nothing was logged in between. Read with
     :func:`torchrl_lapal.viz.read_scalars` (torn last lines and resumed logs handled);
@@ -595,7 +596,7 @@ def cmd_compare(args) -> None:
             _at_evaluations(run, which, sorted(mine[seed]))
             for which in ("accuracy_agent", "accuracy_expert")
         )
-        if agent:
+        if agent and expert:
             accuracy[seed] = (agent, expert)
     header = ["frames"]
     for seed in seeds:

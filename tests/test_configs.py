@@ -272,9 +272,20 @@ def test_readme_command_runs(command, tmp_path):
 # ---- the imitation presets ------------------------------------------------------------------
 
 IMITATION_FILES = sorted(p.stem for p in (CONFIGS / "imitation").glob("[!_]*.yaml"))
-# <env preset>_<variant>.yaml: a variant picked with imitation=<it>, not by env= alone
-VARIANTS = [p for p in IMITATION_FILES if "_" in p]
-IMITATION = [p for p in IMITATION_FILES if p not in VARIANTS]
+# an env preset's own file; the others, <env preset>_<variant>.yaml, are variants picked with
+# imitation=<name> on top of env=<env preset>, never by env= alone
+IMITATION = [p for p in IMITATION_FILES if (CONFIGS / "env" / f"{p}.yaml").is_file()]
+VARIANTS = [p for p in IMITATION_FILES if p not in IMITATION]
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict) and value:
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 def _values(overrides: list[str]) -> dict:
@@ -296,30 +307,32 @@ def test_each_imitation_preset_applies_with_its_env_and_only_there(preset):
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_each_imitation_variant_is_its_env_preset_plus_its_own_changes(variant):
-    base = variant.split("_")[0]
-    assert base in IMITATION, "a variant of no env preset"
-    env = _values([f"env={base}"])
-    picked = _values([f"env={base}", f"imitation={variant}"])
-    assert picked != env
-    # every section the variant does not set is the env preset's
-    text = (CONFIGS / "imitation" / f"{variant}.yaml").read_text()
-    for section in env:
-        if f"\n{section}:" not in text:
-            assert picked[section] == env[section], section
+    bases = [p for p in IMITATION if variant.startswith(f"{p}_")]
+    assert bases, "a variant of no env preset"
+    base = max(bases, key=len)
+    env, picked = (
+        _flat(_values([f"env={base}"])),
+        _flat(_values([f"env={base}", f"imitation={base}"])),
+    )
+    assert env == picked  # imitation=<the env's own preset> is what env= picks
+    picked = _flat(_values([f"env={base}", f"imitation={variant}"]))
+    own = OmegaConf.to_container(OmegaConf.load(CONFIGS / "imitation" / f"{variant}.yaml"))
+    assert isinstance(own, dict) and own.pop("defaults") == [base, "_self_"]  # on the preset
+    own_keys = set(_flat(own))
+    changed = {k for k in picked if picked[k] != env.get(k)}
+    assert changed and changed <= own_keys  # nothing but the variant's own keys differ
     assert f"imitation={variant}" in (ROOT / "docs" / "presets.md").read_text()
 
 
 def test_the_humanoid_variants_hold_the_measured_settings():
-    survival = _values(["env=Humanoid-v5", "imitation=Humanoid-v5_survival"])
-    assert survival["env"]["kwargs"] == {"terminate_when_unhealthy": True}
-    assert survival["discriminator"]["reward_form"] == "gail"
-    assert survival["sac"]["expert_bc_weight"] == 0.0
-    cloned = _values(["env=Humanoid-v5", "imitation=Humanoid-v5_bc_survival"])
-    assert cloned["sac"]["expert_bc_weight"] == 0.5
-    assert {k: v for k, v in cloned.items() if k != "sac"} == {
-        k: v for k, v in survival.items() if k != "sac"
-    }
-    assert cloned["cvae"] == _values(["env=Humanoid-v5"])["cvae"]  # the preset's CVAE budget
+    preset = _flat(_values(["env=Humanoid-v5"]))
+    bias = {"env.kwargs.terminate_when_unhealthy": True, "discriminator.reward_form": "gail"}
+    for variant, changes in (
+        ("Humanoid-v5_survival", bias),
+        ("Humanoid-v5_bc_survival", {**bias, "sac.expert_bc_weight": 0.5}),
+    ):
+        picked = _flat(_values(["env=Humanoid-v5", f"imitation={variant}"]))
+        assert {k: v for k, v in picked.items() if v != preset[k]} == changes, variant
 
 
 def test_imitation_presets_hold_the_measured_settings():
