@@ -542,33 +542,39 @@ def _one_algo(
     return algo, seeds
 
 
-def _at_evaluations(run: Path, name: str, frames: list[int]) -> dict[int, float]:
-    """A run's logged discriminator scalar ``discriminator/<name>`` at its evaluation frames.
+def _at_evaluations(run: Path, names: tuple[str, ...], frames: list[int]) -> list[dict[int, float]]:
+    """A run's logged discriminator scalars ``discriminator/<name>`` at its evaluation frames.
 
     At each evaluation the value is the last one logged after the previous evaluation and
     up to this one (with ``logger.every_frames``, the mean over the updates since the
     logger's previous line; without, the last update's value), so the
     column is filled whether or not ``logger.every_frames`` divides the evaluation interval,
-    and left empty where nothing was logged in between. Read with
+    and left empty where nothing was logged in between. Read once per run with
     :func:`torchrl_lapal.viz.read_scalars` (torn last lines and resumed logs handled);
-    empty where the run logged no CSV scalars.
+    empty for a name the run did not log as a CSV scalar.
     """
-    if not (run / "logs" / "scalars" / "discriminator" / f"{name}.csv").is_file():
-        return {}
+    if not (run / "logs" / "scalars" / "discriminator").is_dir():
+        return [{} for _ in names]
     from torchrl_lapal.viz import read_scalars  # torch: imported only for a run with logs
 
     try:
-        steps, values = read_scalars(run / "logs")[f"discriminator/{name}"]
-    except (KeyError, ValueError):  # no rows in it yet
-        return {}
-    out, previous = {}, None
-    for frame in sorted(frames):
-        logged = [
-            v for s, v in zip(steps, values) if s <= frame and (previous is None or s > previous)
-        ]
-        if logged:
-            out[frame] = logged[-1]
-        previous = frame
+        scalars = read_scalars(run / "logs")
+    except ValueError:  # no rows in them yet
+        return [{} for _ in names]
+    out = []
+    for name in names:
+        steps, values = scalars.get(f"discriminator/{name}", ([], []))
+        at, previous = {}, None
+        for frame in sorted(frames):
+            logged = [
+                v
+                for s, v in zip(steps, values)
+                if s <= frame and (previous is None or s > previous)
+            ]
+            if logged:
+                at[frame] = logged[-1]
+            previous = frame
+        out.append(at)
     return out
 
 
@@ -592,9 +598,8 @@ def cmd_compare(args) -> None:
     accuracy = {}  # this folder's discriminator accuracy at evaluation frames, where logged
     for seed in seeds:
         run = args.out / "runs" / f"{env}__{algo}__{seed}"
-        agent, expert = (
-            _at_evaluations(run, which, sorted(mine[seed]))
-            for which in ("accuracy_agent", "accuracy_expert")
+        agent, expert = _at_evaluations(
+            run, ("accuracy_agent", "accuracy_expert"), sorted(mine[seed])
         )
         if agent and expert:
             accuracy[seed] = (agent, expert)

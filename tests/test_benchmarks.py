@@ -503,11 +503,10 @@ def test_compare_tabulates_each_seed_beside_the_other_folders(tmp_path):
     # the mean after frame 0 stops at the earlier last evaluation (150 here, 200 there)
     assert "- seed 0, to 150: new 0.350 (2 evaluations), old 0.100 (1)" in table
     # unsorted frames, a repeated one, and one with nothing logged since the previous (120)
-    assert imitation._at_evaluations(run, "accuracy_agent", [150, 0, 100, 100, 120]) == {
-        100: 0.9,
-        150: 0.95,
-    }
-    assert imitation._at_evaluations(run, "loss_discriminator", [100]) == {}  # not logged
+    assert imitation._at_evaluations(run, ("accuracy_agent",), [150, 0, 100, 100, 120]) == [
+        {100: 0.9, 150: 0.95}
+    ]
+    assert imitation._at_evaluations(run, ("loss_discriminator",), [100]) == [{}]  # not logged
     other = tmp_path / "other"
     finished(other, "lapal_task_aware", 5, "0,0.0\n")
     with pytest.raises(SystemExit, match="no seed is in both"):
