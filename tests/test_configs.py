@@ -18,6 +18,7 @@ from torchrl_lapal.trainers.configs import (
     ExpertConfig,
     LapalSACConfig,
     TransferConfig,
+    _leaves,
     flat_config,
     register_configs,
     to_dict,
@@ -278,16 +279,6 @@ IMITATION = [p for p in IMITATION_FILES if (CONFIGS / "env" / f"{p}.yaml").is_fi
 VARIANTS = [p for p in IMITATION_FILES if p not in IMITATION]
 
 
-def _flat(tree: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict) and value:
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
 def _values(overrides: list[str]) -> dict:
     return to_dict(OmegaConf.to_object(_compose("lapal_sac", overrides)))
 
@@ -311,27 +302,27 @@ def test_each_imitation_variant_is_its_env_preset_plus_its_own_changes(variant):
     assert bases, "a variant of no env preset"
     base = max(bases, key=len)
     env, picked = (
-        _flat(_values([f"env={base}"])),
-        _flat(_values([f"env={base}", f"imitation={base}"])),
+        _leaves(_values([f"env={base}"])),
+        _leaves(_values([f"env={base}", f"imitation={base}"])),
     )
     assert env == picked  # imitation=<the env's own preset> is what env= picks
-    picked = _flat(_values([f"env={base}", f"imitation={variant}"]))
+    picked = _leaves(_values([f"env={base}", f"imitation={variant}"]))
     own = OmegaConf.to_container(OmegaConf.load(CONFIGS / "imitation" / f"{variant}.yaml"))
     assert isinstance(own, dict) and own.pop("defaults") == [base, "_self_"]  # on the preset
-    own_keys = set(_flat(own))
+    own_keys = set(_leaves(own))
     changed = {k for k in picked if picked[k] != env.get(k)}
     assert changed and changed <= own_keys  # nothing but the variant's own keys differ
     assert f"imitation={variant}" in (ROOT / "docs" / "presets.md").read_text()
 
 
 def test_the_humanoid_variants_hold_the_measured_settings():
-    preset = _flat(_values(["env=Humanoid-v5"]))
-    bias = {"env.kwargs.terminate_when_unhealthy": True, "discriminator.reward_form": "gail"}
+    preset = _leaves(_values(["env=Humanoid-v5"]))
+    bias = {"env.kwargs": {"terminate_when_unhealthy": True}, "discriminator.reward_form": "gail"}
     for variant, changes in (
         ("Humanoid-v5_survival", bias),
         ("Humanoid-v5_bc_survival", {**bias, "sac.expert_bc_weight": 0.5}),
     ):
-        picked = _flat(_values(["env=Humanoid-v5", f"imitation={variant}"]))
+        picked = _leaves(_values(["env=Humanoid-v5", f"imitation={variant}"]))
         assert {k: v for k, v in picked.items() if v != preset[k]} == changes, variant
 
 
