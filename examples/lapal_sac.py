@@ -23,7 +23,9 @@ Everything lands in ``<run.dir>/<env>__<algo>__<seed>__<time>/``: ``config.json`
 ``checkpoint.pt``, ``summary.json``, the final policy (``policy.pt/json``; ``cvae.pt/json``
 for LAPAL) and the best-evaluated one so far (``best_policy.*``, ``best_cvae.*``: kept
 because an adversarial run can fall after a good evaluation; it is chosen with the env's
-own reward). ``run.name=<name> run.resume=true`` continues a
+own reward). With ``sac.actor_average_decay`` the evaluations, ``eval.csv`` and the saved
+policies are those of a moving average of the actor's weights, and ``eval_online.csv``
+holds the online actor's evaluations on the same episodes. ``run.name=<name> run.resume=true`` continues a
 crashed run from its last checkpoint (networks, optimisers, frame counters, torch
 RNG state and curve) and, with ``run.save_replay=true`` (default), the filled part of the
 agent replay buffer (``replay/``: a snapshot, then each checkpoint appends only the
@@ -100,6 +102,7 @@ def build_options(cfg: LapalSACConfig) -> dict:
         "actor_delay_frames": sac.actor_delay_frames,
         "latent_prior_weight": sac.latent_prior_weight,
         "expert_bc_weight": sac.expert_bc_weight,
+        "actor_average_decay": sac.actor_average_decay,
         "env_reward": sac.env_reward,
         "decoder_lr": aware.decoder_lr,
         "encoder_lr": aware.encoder_lr,
@@ -222,6 +225,12 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
             evaluate_policy(eval_base, random_policy(eval_base), **eval_kw)[0],
         )
     curve = EvalCurve(run / "eval.csv", expert_return=references[0], random_return=references[1])
+    # With sac.actor_average_decay, eval.csv is the averaged actor's; the online one's beside it.
+    online_curve = (
+        EvalCurve(run / "eval_online.csv", expert_return=references[0], random_return=references[1])
+        if cfg.sac.actor_average_decay
+        else None
+    )
     print(
         f"[{name}] expert return {curve.expert_return:.2f} (demos {float(episode_returns(demos).mean()):.2f}), "
         f"random {curve.random_return:.2f}"
@@ -256,6 +265,8 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         run_parts.load_state_dict(ckpt)
         torch.set_rng_state(ckpt["torch_rng"])
         curve.restore(frames)
+        if online_curve is not None:
+            online_curve.restore(frames)
         print(f"[{name}] resumed at {frames} env frames, {sac_step.num_updates} SAC updates")
     replay, step = run_parts.replay, run_parts.step
     restored = restore_replay(replay, run / "replay", frames, name) if ckpt is not None else 0
@@ -277,8 +288,20 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
     success_fn = make_success_fn(env_name)
 
     def evaluate_and_record(at_frames: int) -> float:
-        """Evaluates the policy, appends it to the curve, returns the mean return."""
-        stats = evaluate_episodes(eval_env, actor, success_fn=success_fn, **eval_kw)
+        """Evaluates the policy, appends it to the curve, returns the mean return.
+
+        The policy is the averaged actor with ``sac.actor_average_decay`` (the online
+        actor is then evaluated too, on the same episodes, into ``eval_online.csv``)."""
+        if online_curve is not None:
+            online = evaluate_episodes(eval_env, actor, success_fn=success_fn, **eval_kw)
+            online_curve.add(
+                at_frames,
+                online.mean,
+                online.std,
+                wall_s=run_seconds(),
+                success_rate=online.success_rate,
+            )
+        stats = evaluate_episodes(eval_env, run_parts.eval_actor, success_fn=success_fn, **eval_kw)
         curve.add(
             at_frames, stats.mean, stats.std, wall_s=run_seconds(), success_rate=stats.success_rate
         )
@@ -296,8 +319,10 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
     def save_snapshot(prefix: str, **metadata) -> None:
         """``<prefix>policy.*`` (and ``<prefix>cvae.*`` for LAPAL) in the run folder."""
         meta = {"env": env_name, "env_kwargs": env_kw["env_kwargs"], "algo": label, **metadata}
+        if cfg.sac.actor_average_decay:  # the weights saved are the averaged actor's
+            meta["actor_average_decay"] = cfg.sac.actor_average_decay
         save_policy(
-            actor,
+            run_parts.eval_actor,
             run / f"{prefix}policy",
             observation_dim=obs_dim,
             num_cells=tuple(cfg.sac.actor_cells),
@@ -405,6 +430,9 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         "final_success_rate": curve.success[-1],
         "collector": collector_label(cfg.collector),
     }
+    if online_curve is not None:  # the averaged actor's results above; the online one's here
+        summary["actor_average_decay"] = cfg.sac.actor_average_decay
+        summary["online_normalized_return"] = online_curve.normalized(online_curve.rows[-1][1])
     # The final policy (and latent space) as weights + JSON, for examples/transfer.py.
     save_snapshot("", frames=frames)
     (run / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -319,3 +319,44 @@ def test_bad_choices_are_refused(demos):
         _build("lapal", "task_aware", demos, sac_loss="torchrl")
     with pytest.raises(ValueError, match="sac_loss must be"):
         _build("gail", "task_agnostic", demos, sac_loss="sb3")
+
+
+@pytest.mark.parametrize("compile", [False, True])
+def test_the_actor_average_follows_every_sac_update(demos, compile):
+    decay = 0.5  # a short horizon: each update moves the average visibly
+    env, run = _build("lapal", "task_agnostic", demos, actor_average_decay=decay, compile=compile)
+    assert run.eval_actor is run.actor_average.module and run.eval_actor is not run.actor
+    with torch.no_grad():
+        run.store(run.wrap_env(env).rollout(16, run.actor))
+    start = [p.detach().clone() for p in run.actor.parameters()]
+    expected = None
+    for _ in range(4):
+        run.step(frames=64)
+        online = [p.detach().clone() for p in run.actor.parameters()]
+        # the first update copies the weights, each later one moves by 1 - decay towards them
+        expected = (
+            online if expected is None else [e.lerp(o, 1 - decay) for e, o in zip(expected, online)]
+        )
+    assert any(not torch.equal(a, b) for a, b in zip(start, online))  # the actor learned
+    for got, want in zip(run.actor_average.module.parameters(), expected):
+        torch.testing.assert_close(got, want)
+    assert int(run.actor_average.n_averaged) == run.sac_step.num_updates == 4
+    # checkpoints carry it; a run built without one keeps none
+    state = run.state_dict()
+    _, again = _build("lapal", "task_agnostic", demos, actor_average_decay=decay)
+    again.load_state_dict(state)
+    for a, b in zip(again.eval_actor.parameters(), run.eval_actor.parameters()):
+        assert torch.equal(a, b)
+    _, plain = _build("lapal", "task_agnostic", demos)
+    assert plain.actor_average is None and plain.eval_actor is plain.actor
+    assert "actor_average" not in plain.state_dict()
+    with pytest.raises(ValueError, match="no averaged actor"):
+        again.load_state_dict(plain.state_dict())
+
+
+@pytest.mark.parametrize("decay", [-0.1, 1.0, 1.5])
+def test_an_actor_average_decay_outside_its_range_is_refused(demos, decay):
+    with pytest.raises(ValueError, match="actor_average_decay must be in"):
+        _build("gail", "task_agnostic", demos, actor_average_decay=decay)
+    with pytest.raises(ValueError, match=r"sac\.actor_average_decay must be in"):
+        SACConfig(actor_average_decay=decay)

@@ -295,3 +295,37 @@ def test_two_processes_cannot_write_one_run(tmp_path):
     lock = RunLock(tmp_path / "run").acquire()
     assert (tmp_path / "run" / ".lock").read_text() != str(holder.pid)
     lock.release()
+
+
+def test_actor_average_is_evaluated_saved_and_resumed(tmp_path):
+    """With sac.actor_average_decay the averaged actor is what eval.csv, the saved policy and
+    the checkpoint hold; the online actor is evaluated on the same schedule beside it."""
+    first = _run(tmp_path, "sac.actor_average_decay=0.9", "sac.utd=1")
+    assert first.returncode == 0, first.stderr[-3000:]
+    run = tmp_path / "run"
+    frames = [r.split(",")[0] for r in (run / "eval.csv").read_text().splitlines()]
+    online = [r.split(",")[0] for r in (run / "eval_online.csv").read_text().splitlines()]
+    assert online == frames and len(frames) >= 3  # header and one row per evaluation
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["actor_average_decay"] == 0.9 and "online_normalized_return" in summary
+    ckpt = torch.load(run / "checkpoint.pt", weights_only=True)
+    average = ckpt["actor_average"]
+    assert int(average["n_averaged"]) == summary["sac_updates"]  # one step per SAC update
+    saved = torch.load(run / "policy.pt", weights_only=True)
+    assert json.loads((run / "policy.json").read_text())["actor_average_decay"] == 0.9
+    for key, value in saved.items():  # the saved policy is the average, not the online actor
+        assert torch.equal(value, average[f"module.{key}"]), key
+    # An average of moving weights lags the online actor's (the checkpoint's loss holds those).
+    lags = [not torch.equal(v, ckpt["sac"][f"actor_network_params.{k}"]) for k, v in saved.items()]
+    assert len(lags) == len(saved) > 0 and any(lags)
+    second = _run(
+        tmp_path,
+        "sac.actor_average_decay=0.9",
+        "sac.utd=1",
+        "run.resume=true",
+        "collector.total_frames=768",
+    )
+    assert second.returncode == 0, second.stderr[-3000:]
+    resumed = torch.load(run / "checkpoint.pt", weights_only=True)["actor_average"]
+    assert int(resumed["n_averaged"]) > int(average["n_averaged"])  # restored, not restarted
+    assert len((run / "eval_online.csv").read_text().splitlines()) > len(online)

@@ -5,6 +5,7 @@ from torchrl_lapal.trainers.adversarial import (
     DiscriminatorHook,
     ImitationStep,
 )
+from torchrl_lapal.trainers.averaging import make_actor_average
 from torchrl_lapal.trainers.builder import (
     GAIL,
     LAPAL_MODES,
@@ -64,6 +65,7 @@ __all__ = [
     "evaluate_episodes",
     "evaluate_policy",
     "get_algorithm",
+    "make_actor_average",
     "make_adversarial_updater",
     "make_collector",
     "make_expert_policy",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import torch
@@ -435,6 +435,10 @@ class ImitationStep:
             optimiser of a :class:`~torchrl_lapal.objectives.FastSACLoss`, built before
             a checkpoint's optimiser state is loaded. Defaults to ``0`` (all groups learn
             from the first update).
+        post_optim (sequence of callables, optional): called with no argument after
+            every SAC update, in order (as TorchRL's trainer calls its ``post_optim``
+            hooks), for example to update a moving average of the actor's weights
+            (:func:`~torchrl_lapal.trainers.make_actor_average`). Defaults to none.
 
     Examples:
         >>> import torch
@@ -464,8 +468,10 @@ class ImitationStep:
         adversarial: AdversarialRewardUpdater | None = None,
         expert_sample: Callable[[], TensorDictBase] | None = None,
         actor_delay_frames: int = 0,
+        post_optim: Sequence[Callable[[], None]] = (),
     ) -> None:
         self.sac_step = sac_step
+        self.post_optim = list(post_optim)
         self.sample = sample
         self.adversarial = adversarial
         self.expert_sample = expert_sample
@@ -514,4 +520,7 @@ class ImitationStep:
                 batch = self.adversarial.relabel(batch)
         if not self._released:
             self._schedule_policy(frames)
-        return self.sac_step(batch)
+        losses = self.sac_step(batch)
+        for hook in self.post_optim:
+            hook()
+        return losses

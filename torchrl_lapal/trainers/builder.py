@@ -5,12 +5,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
+from torch import nn
+from torch.optim.swa_utils import AveragedModel
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer, TensorSpec
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 from torchrl.envs.transforms import Transform
@@ -34,6 +37,7 @@ from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.objectives.sac import FastSACLoss
 from torchrl_lapal.objectives.task_aware import TaskAwareSACLoss
 from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater, ImitationStep
+from torchrl_lapal.trainers.averaging import make_actor_average
 from torchrl_lapal.trainers.configs import refuse_fast_only
 from torchrl_lapal.trainers.cvae import cvae_fit, train_cvae
 from torchrl_lapal.trainers.sac import SACUpdater
@@ -410,6 +414,9 @@ class ImitationRun:
         stored_keys: the transition entries :meth:`store` keeps.
         cvae_metrics: the CVAE's reconstruction MSE and KL on the demos after pre-training
             or loading from ``cvae_path`` (empty when restored from a checkpoint, or GAIL).
+        actor_average: the moving average of the actor's weights
+            (:func:`~torchrl_lapal.trainers.make_actor_average`), updated after every SAC
+            update; ``None`` without ``actor_average_decay``.
     """
 
     algorithm: ImitationAlgorithm
@@ -425,6 +432,12 @@ class ImitationRun:
     stored_keys: list
     policy_spec: TensorSpec
     cvae_metrics: dict = field(default_factory=dict)
+    actor_average: AveragedModel | None = None
+
+    @property
+    def eval_actor(self) -> nn.Module:
+        """The policy to evaluate and save: the averaged actor if there is one, else :attr:`actor`."""
+        return self.actor if self.actor_average is None else self.actor_average.module
 
     def env_transform(self) -> LatentActionTransform | None:
         """The transform that decodes the policy's latent actions on an env (``None``: GAIL)."""
@@ -451,6 +464,11 @@ class ImitationRun:
             "discriminator": self.discriminator.state_dict(),
             "discriminator_updater": self.adversarial.state_dict(),
             **({"cvae": self.cvae.state_dict()} if self.cvae is not None else {}),
+            **(
+                {"actor_average": self.actor_average.state_dict()}
+                if self.actor_average is not None
+                else {}
+            ),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -461,6 +479,13 @@ class ImitationRun:
         )
         self.discriminator.load_state_dict(state["discriminator"])
         self.adversarial.load_state_dict(state["discriminator_updater"])
+        if self.actor_average is not None:
+            if "actor_average" not in state:
+                raise ValueError(
+                    "the checkpoint has no averaged actor: it was saved by a run without "
+                    "sac.actor_average_decay (actor_average_decay), which a resumed run cannot add"
+                )
+            self.actor_average.load_state_dict(state["actor_average"])
 
 
 def _named(value):
@@ -565,6 +590,7 @@ def build_imitation(
     actor_delay_frames: int = 0,
     latent_prior_weight: float = 0.0,
     expert_bc_weight: float = 0.0,
+    actor_average_decay: float = 0.0,
     compile: bool | str = "auto",
     compile_discriminator: bool | str | None = None,
     compile_mode: str | None = None,
@@ -603,6 +629,12 @@ def build_imitation(
             LAPAL, its env actions for GAIL), scaled like ``latent_prior_weight``
             (:class:`~torchrl_lapal.FastSACLoss`); 0 (default): none. Not task-aware; needs
             ``sac_loss="fast"``.
+        actor_average_decay: with a value in ``(0, 1)``, an exponential moving average of
+            the actor's weights with this decay (:attr:`ImitationRun.actor_average`),
+            updated after every SAC update; :attr:`ImitationRun.eval_actor` is then the
+            average, while the collector acts with :attr:`ImitationRun.actor`. 0 (default):
+            none. For task-aware LAPAL the averaged actor's latents go through the
+            current (online) decoder.
         compile: ``"auto"``, ``True`` or ``False`` for the SAC step and the discriminator
             update (the latter runs eagerly with a gradient penalty or spectral norm).
         compile_discriminator: the discriminator update's own setting (default: ``compile``).
@@ -664,6 +696,8 @@ def build_imitation(
         raise ValueError("task-aware LAPAL needs sac_loss='fast' (TaskAwareSACLoss)")
     if compile not in (True, False, "auto"):
         raise ValueError(f"compile must be True, False or 'auto', got {compile!r}")
+    if not 0.0 <= actor_average_decay < 1.0:
+        raise ValueError(f"actor_average_decay must be in [0, 1), got {actor_average_decay!r}")
     obs_dim = demos["observation"].shape[-1]
     action_dim = action_spec.shape[-1]
     spec = action_spec[(0,) * (action_spec.ndim - 1)]  # one env's spec
@@ -778,6 +812,7 @@ def build_imitation(
         stored_keys.append(("next", "env_action"))
     if adversarial.encode is not None:
         stored_keys.append("latent_action")
+    actor_average = make_actor_average(actor, actor_average_decay) if actor_average_decay else None
     step = ImitationStep(
         sac_step,
         UniformStorageSampler(replay, batch_size).sample if fast else replay.sample,
@@ -788,6 +823,9 @@ def build_imitation(
         if (algorithm.trains_cvae and consistency_weight > 0) or expert_bc_weight > 0
         else None,
         actor_delay_frames=actor_delay_frames,
+        post_optim=[partial(actor_average.update_parameters, actor)]
+        if actor_average is not None
+        else (),
     )
     return ImitationRun(
         algorithm,
@@ -803,4 +841,5 @@ def build_imitation(
         stored_keys,
         policy_spec,
         cvae_metrics,
+        actor_average,
     )

@@ -370,6 +370,12 @@ class SACConfig(_Checks):
         "on expert states, scaled by the batch's mean |Q| (0: none); GAIL or task-agnostic "
         "LAPAL, needs sac.loss=fast",
     )
+    actor_average_decay: float = option(
+        0.0,
+        "decay of an exponential moving average of the actor's weights, updated after every "
+        "SAC update (e.g. 0.999); evaluations (eval.csv) and the saved policies use it, the "
+        "online actor collects and is evaluated too (eval_online.csv); 0: none",
+    )
     env_reward: bool = option(
         False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
     )
@@ -382,6 +388,10 @@ class SACConfig(_Checks):
         values = {name: getattr(self, name) for name in FAST_SAC_ONLY}
         refuse_fast_only(self.loss, values, prefix="sac.", needs="sac.loss=fast")
         self.fraction("gamma")
+        if not 0.0 <= self.actor_average_decay < 1.0:
+            raise ValueError(
+                f"sac.actor_average_decay must be in [0, 1), got {self.actor_average_decay!r}"
+            )
         self.sizes("actor_cells")
         self.sizes("critic_cells")
 
