@@ -9,8 +9,9 @@ A run's in-training evaluations average a few deterministic episodes (``eval.epi
 vary much between episodes (Humanoid-v5 falls in some and not in others) the final number
 carries a standard error of a sizeable share of the expert's return and the best one is
 biased upwards. This script loads each finished run's final policy (``policy.*``, and
-``cvae.*`` for LAPAL: the decoder it acted through) and its best snapshot
-(``best_policy.*``, ``best_cvae.*``), runs ``--episodes`` deterministic episodes on env
+``cvae.*`` for LAPAL: the decoder it acted through), its best snapshot
+(``best_policy.*``, ``best_cvae.*``) and, for a run with ``sac.actor_average_decay``
+(whose ``policy.*`` is the averaged actor), its final online actor (``online_policy.*``), runs ``--episodes`` deterministic episodes on env
 seeds none of the run's evaluations used (the run's seed + 3000; ``--seed-offset 2000``
 replays the episodes of the run's expert reference, which are also those of all its
 evaluations where it ran with ``eval.same_episodes=true``), normalizes them with the
@@ -44,7 +45,9 @@ from torchrl_lapal.envs import LatentActionTransform, is_arm_reach, make_base_en
 from torchrl_lapal.trainers import evaluate_episodes, make_expert_policy
 
 ROOT = Path(__file__).resolve().parents[1]
-SNAPSHOTS = {"final": "", "best": "best_"}
+#: A run's saved policies: ``online`` is the final online actor of a run with
+#: ``sac.actor_average_decay`` (its ``policy.*`` is then the moving average).
+SNAPSHOTS = {"final": "", "best": "best_", "online": "online_"}
 FIELDS = [
     "run",
     "algo",
@@ -67,7 +70,7 @@ FIELDS = [
 
 def _snapshot_frames(run: Path, prefix: str, summary: dict) -> tuple[int, float]:
     """The frames a snapshot was saved at and its in-training normalized return."""
-    if prefix:  # the best snapshot records where it came from
+    if prefix:  # the best and online snapshots record where they came from
         meta = json.loads((run / f"{prefix}policy.json").read_text())
         return int(meta["frames"]), float(meta["normalized_return"])
     return int(summary["env_frames"]), float(summary["normalized_return"])
@@ -272,7 +275,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, required=True, help="a benchmark folder (with runs/)")
     parser.add_argument("--episodes", type=int, default=30)
-    parser.add_argument("--snapshots", nargs="+", choices=list(SNAPSHOTS), default=list(SNAPSHOTS))
+    parser.add_argument(
+        "--snapshots",
+        nargs="+",
+        choices=list(SNAPSHOTS),
+        help="the snapshots to re-evaluate (default: each of them a run saved)",
+    )
     parser.add_argument(
         "--seed-offset",
         type=int,
@@ -317,8 +325,9 @@ def main(argv: list[str] | None = None) -> None:
                 "replays its expert-reference episodes, not its evaluations",
                 file=sys.stderr,
             )
-        todo = [s for s in args.snapshots if (run / f"{SNAPSHOTS[s]}policy.pt").is_file()]
-        for snapshot in sorted(set(args.snapshots) - set(todo)):
+        wanted = args.snapshots or list(SNAPSHOTS)
+        todo = [s for s in wanted if (run / f"{SNAPSHOTS[s]}policy.pt").is_file()]
+        for snapshot in sorted(set(args.snapshots or ()) - set(todo)):
             print(f"skipped: {run} has no {SNAPSHOTS[snapshot]}policy.pt", file=sys.stderr)
         expert = None
         if todo and not args.no_expert:

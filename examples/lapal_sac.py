@@ -25,7 +25,8 @@ for LAPAL) and the best-evaluated one so far (``best_policy.*``, ``best_cvae.*``
 because an adversarial run can fall after a good evaluation; it is chosen with the env's
 own reward). With ``sac.actor_average_decay`` the evaluations, ``eval.csv`` and the saved
 policies are those of a moving average of the actor's weights, and ``eval_online.csv``
-holds the online actor's evaluations on the same episodes. ``run.name=<name> run.resume=true`` continues a
+holds the online actor's evaluations on the same episodes (its final weights:
+``online_policy.*``). ``run.name=<name> run.resume=true`` continues a
 crashed run from its last checkpoint (networks, optimisers, frame counters, torch
 RNG state and curve) and, with ``run.save_replay=true`` (default), the filled part of the
 agent replay buffer (``replay/``: a snapshot, then each checkpoint appends only the
@@ -316,13 +317,16 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
             )
         return stats.mean
 
-    def save_snapshot(prefix: str, **metadata) -> None:
-        """``<prefix>policy.*`` (and ``<prefix>cvae.*`` for LAPAL) in the run folder."""
+    def save_snapshot(prefix: str, policy=None, **metadata) -> None:
+        """``<prefix>policy.*`` (and ``<prefix>cvae.*`` for LAPAL) in the run folder: ``policy``,
+        by default the evaluated one (the averaged actor with ``sac.actor_average_decay``)."""
         meta = {"env": env_name, "env_kwargs": env_kw["env_kwargs"], "algo": label, **metadata}
-        if cfg.sac.actor_average_decay:  # the weights saved are the averaged actor's
+        if policy is None:
+            policy = run_parts.eval_actor
+        if policy is not actor:  # the weights saved are the averaged actor's
             meta["actor_average_decay"] = cfg.sac.actor_average_decay
         save_policy(
-            run_parts.eval_actor,
+            policy,
             run / f"{prefix}policy",
             observation_dim=obs_dim,
             num_cells=tuple(cfg.sac.actor_cells),
@@ -435,6 +439,15 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         summary["online_normalized_return"] = online_curve.normalized(online_curve.rows[-1][1])
     # The final policy (and latent space) as weights + JSON, for examples/transfer.py.
     save_snapshot("", frames=frames)
+    if online_curve is not None:  # and the online actor it averaged, for comparison
+        save_snapshot(
+            "online_",
+            policy=actor,
+            frames=frames,
+            return_mean=online_curve.rows[-1][1],
+            normalized_return=online_curve.normalized(online_curve.rows[-1][1]),
+            selected_by="the online actor at the end (policy.* is its moving average)",
+        )
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
     plot_learning_curve(run / "eval.csv", run / "learning_curve.png", title=name)
     print(json.dumps(summary, indent=2))

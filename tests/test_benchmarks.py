@@ -349,6 +349,35 @@ def test_reevaluate_replays_a_runs_own_evaluations_and_draws_fresh_ones(tmp_path
         reevaluate.reevaluate_run(run, "best", 4)
 
 
+def test_reevaluate_replays_the_averaged_and_the_online_actor_of_a_run(tmp_path):
+    """A run with sac.actor_average_decay saves both actors; each replays its own evaluations."""
+    name = "ArmReach-4__lapal__0"
+    proc = _script(
+        *TINY,
+        "demos.noise=0",
+        "sac.actor_average_decay=0.9",
+        f"run.dir={tmp_path / 'runs'}",
+        f"run.name={name}",
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import reevaluate
+
+    run = tmp_path / "runs" / name
+    summary = json.loads((run / "summary.json").read_text())
+    own = {s: reevaluate.reevaluate_run(run, s, 4, seed_offset=2000) for s in ("final", "online")}
+    assert own["final"]["normalized_return"] == pytest.approx(
+        summary["normalized_return"], abs=1e-4
+    )
+    assert own["online"]["normalized_return"] == pytest.approx(
+        summary["online_normalized_return"], abs=1e-4
+    )
+    assert own["online"]["frames"] == summary["env_frames"]
+    reevaluate.main(["--out", str(tmp_path), "--episodes", "4", "--no-expert"])
+    rows = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
+    assert [r["snapshot"] for r in rows] == ["final", "best", "online"]  # each one it saved
+
+
 def test_reevaluate_standard_error_is_the_sample_std_over_root_n(tmp_path, monkeypatch):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import reevaluate

@@ -318,6 +318,10 @@ def test_actor_average_is_evaluated_saved_and_resumed(tmp_path):
     # An average of moving weights lags the online actor's (the checkpoint's loss holds those).
     lags = [not torch.equal(v, ckpt["sac"][f"actor_network_params.{k}"]) for k, v in saved.items()]
     assert len(lags) == len(saved) > 0 and any(lags)
+    online_saved = torch.load(run / "online_policy.pt", weights_only=True)  # the online actor
+    for key, value in online_saved.items():
+        assert torch.equal(value, ckpt["sac"][f"actor_network_params.{key}"]), key
+    assert "actor_average_decay" not in json.loads((run / "online_policy.json").read_text())
     second = _run(
         tmp_path,
         "sac.actor_average_decay=0.9",
