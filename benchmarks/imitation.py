@@ -221,9 +221,22 @@ def renormalized(row: dict) -> str:
 CURVE_KEYS = ["env", "algo", "seed", "env_frames", "normalized_return", "finished"]
 
 
+#: The label suffix of an online actor's curve (``eval_online.csv``, beside the averaged
+#: actor's ``eval.csv`` in a run with ``sac.actor_average_decay``): ``lapal_online``.
+ONLINE = "_online"
+
+
 def _run_curve(run: Path, env: str, algo: str, seed, finished: bool) -> list[dict]:
-    """A run folder's ``eval.csv`` as curves.csv rows (normalized return recomputed)."""
-    with open(run / "eval.csv") as f:
+    """A run folder's ``eval.csv`` as curves.csv rows (normalized return recomputed), and its
+    ``eval_online.csv`` where it has one, as the rows of algo ``<algo>_online``."""
+    rows = _curve_rows(run / "eval.csv", env, algo, seed, finished)
+    if (run / "eval_online.csv").is_file():
+        rows += _curve_rows(run / "eval_online.csv", env, algo + ONLINE, seed, finished)
+    return rows
+
+
+def _curve_rows(path: Path, env: str, algo: str, seed, finished: bool) -> list[dict]:
+    with open(path) as f:
         return [
             {
                 "env": env,
@@ -259,7 +272,8 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
     A finished run (its ``summary.json``) gives a results row and its curve; an unfinished
     one (an ``eval.csv`` and ``config.json`` but no summary: running, stopped by hand or
     crashed; or a summary of a run ``collector.max_wall_s`` stopped short of its frames)
-    gives its curve alone, so it can be drawn and compared up to where it got.
+    gives its curve alone, so it can be drawn and compared up to where it got. A run with
+    ``sac.actor_average_decay`` adds its online actor's curve as algo ``<algo>_online``.
     """
     results, curves = [], []
     for summary in sorted((out / "runs").glob("*/summary.json")):

@@ -436,6 +436,29 @@ def test_report_counts_a_run_continued_since_the_last_tidy_csvs(tmp_path):
     assert "200,0.9" in (tmp_path / "curves.csv").read_text()
 
 
+def test_report_adds_the_online_actor_of_a_run_with_an_actor_average(tmp_path):
+    """eval_online.csv (sac.actor_average_decay) is a curve of its own, ``<algo>_online``."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import imitation
+
+    run = tmp_path / "runs" / "E__lapal__0"
+    run.mkdir(parents=True)
+    summary = {"env": "E", "algo": "lapal", "seed": 0, "wall_s": 10.0, "env_frames": 200}
+    (run / "summary.json").write_text(json.dumps(summary))
+    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.6\n200,0.9\n")
+    (run / "eval_online.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.7\n200,0.4\n")
+    results, curves = imitation.write_tidy(tmp_path)
+    assert len(results) == 1  # one run: the online actor is a curve, not another result
+    assert [(c["algo"], c["normalized_return"]) for c in curves if c["env_frames"] == "200"] == [
+        ("lapal", "0.9"),
+        ("lapal_online", "0.4"),
+    ]
+    imitation.main(["report", "--out", str(tmp_path), "--budgets", "200"])
+    table = (tmp_path / "table.md").read_text()
+    assert "| lapal | 0.900 (n=1) | 0.000 (n=1) | seed 0: 0.000 |" in table
+    assert "| lapal_online | 0.400 (n=1) | 0.300 (n=1) | seed 0: 0.300 |" in table
+
+
 def test_report_reads_a_folder_whose_runs_are_all_unfinished(tmp_path):
     """A run stopped by hand (no summary.json) is tabulated, and named as unfinished."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
