@@ -25,8 +25,8 @@ for LAPAL) and the best-evaluated one so far (``best_policy.*``, ``best_cvae.*``
 because an adversarial run can fall after a good evaluation; it is chosen with the env's
 own reward). With ``sac.actor_average_decay`` the evaluations, ``eval.csv`` and the saved
 policies are those of a moving average of the actor's weights, and ``eval_online.csv``
-holds the online actor's evaluations on the same episodes (its final weights:
-``online_policy.*``). ``run.name=<name> run.resume=true`` continues a
+holds the online actor's evaluations (on the same episodes with ``eval.same_episodes=true``;
+its final weights: ``online_policy.*``). ``run.name=<name> run.resume=true`` continues a
 crashed run from its last checkpoint (networks, optimisers, frame counters, torch
 RNG state and curve) and, with ``run.save_replay=true`` (default), the filled part of the
 agent replay buffer (``replay/``: a snapshot, then each checkpoint appends only the
@@ -292,7 +292,7 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         """Evaluates the policy, appends it to the curve, returns the mean return.
 
         The policy is the averaged actor with ``sac.actor_average_decay`` (the online
-        actor is then evaluated too, on the same episodes, into ``eval_online.csv``)."""
+        actor is then evaluated too, first, into ``eval_online.csv``)."""
         if online_curve is not None:
             online = evaluate_episodes(eval_env, actor, success_fn=success_fn, **eval_kw)
             online_curve.add(
@@ -355,6 +355,10 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
         }
         if curve.success[-1] is not None:
             metrics["eval/success_rate"] = curve.success[-1]
+        if online_curve is not None:  # the online actor beside its average
+            online_return = online_curve.rows[-1][1]
+            metrics["eval/online_return"] = online_return
+            metrics["eval/online_normalized_return"] = online_curve.normalized(online_return)
         if cfg.logger.every_frames is None:  # else on_log writes them, as means
             if loop.losses is not None:
                 metrics.update({f"sac/{k}": float(v) for k, v in loop.losses.items()})

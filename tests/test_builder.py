@@ -340,7 +340,8 @@ def test_the_actor_average_follows_every_sac_update(demos, compile):
     assert any(not torch.equal(a, b) for a, b in zip(start, online))  # the actor learned
     for got, want in zip(run.actor_average.module.parameters(), expected):
         torch.testing.assert_close(got, want)
-    assert int(run.actor_average.n_averaged) == run.sac_step.num_updates == 4
+    assert run.actor_average.num_updates == run.sac_step.num_updates == 4
+    assert run.sac_step.compiled == compile
     # checkpoints carry it; a run built without one keeps none
     state = run.state_dict()
     _, again = _build("lapal", "task_agnostic", demos, actor_average_decay=decay)
@@ -352,6 +353,9 @@ def test_the_actor_average_follows_every_sac_update(demos, compile):
     assert "actor_average" not in plain.state_dict()
     with pytest.raises(ValueError, match="no averaged actor"):
         again.load_state_dict(plain.state_dict())
+    _, other = _build("lapal", "task_agnostic", demos, actor_average_decay=0.9)
+    with pytest.raises(ValueError, match=r"decay 0\.5, this one 0\.9"):
+        other.load_state_dict(state)
 
 
 @pytest.mark.parametrize("decay", [-0.1, 1.0, 1.5])

@@ -310,11 +310,11 @@ def test_actor_average_is_evaluated_saved_and_resumed(tmp_path):
     assert summary["actor_average_decay"] == 0.9 and "online_normalized_return" in summary
     ckpt = torch.load(run / "checkpoint.pt", weights_only=True)
     average = ckpt["actor_average"]
-    assert int(average["n_averaged"]) == summary["sac_updates"]  # one step per SAC update
+    assert average["num_updates"] == summary["sac_updates"] and average["decay"] == 0.9
     saved = torch.load(run / "policy.pt", weights_only=True)
     assert json.loads((run / "policy.json").read_text())["actor_average_decay"] == 0.9
     for key, value in saved.items():  # the saved policy is the average, not the online actor
-        assert torch.equal(value, average[f"module.{key}"]), key
+        assert torch.equal(value, average["module"][key]), key
     # An average of moving weights lags the online actor's (the checkpoint's loss holds those).
     lags = [not torch.equal(v, ckpt["sac"][f"actor_network_params.{k}"]) for k, v in saved.items()]
     assert len(lags) == len(saved) > 0 and any(lags)
@@ -331,5 +331,5 @@ def test_actor_average_is_evaluated_saved_and_resumed(tmp_path):
     )
     assert second.returncode == 0, second.stderr[-3000:]
     resumed = torch.load(run / "checkpoint.pt", weights_only=True)["actor_average"]
-    assert int(resumed["n_averaged"]) > int(average["n_averaged"])  # restored, not restarted
+    assert resumed["num_updates"] > average["num_updates"]  # restored, not restarted
     assert len((run / "eval_online.csv").read_text().splitlines()) > len(online)

@@ -5,7 +5,7 @@ from torchrl_lapal.trainers.adversarial import (
     DiscriminatorHook,
     ImitationStep,
 )
-from torchrl_lapal.trainers.averaging import make_actor_average
+from torchrl_lapal.trainers.averaging import ActorAverage, make_actor_average
 from torchrl_lapal.trainers.builder import (
     GAIL,
     LAPAL_MODES,
@@ -44,6 +44,7 @@ __all__ = [
     "GAIL",
     "LAPAL_MODES",
     "TRANSFER_ROWS",
+    "ActorAverage",
     "AdversarialRewardUpdater",
     "DiscriminatorHook",
     "EpisodeStats",

@@ -13,7 +13,6 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torch import nn
-from torch.optim.swa_utils import AveragedModel
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer, TensorSpec
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 from torchrl.envs.transforms import Transform
@@ -37,7 +36,7 @@ from torchrl_lapal.objectives.discriminator import DiscriminatorLoss
 from torchrl_lapal.objectives.sac import FastSACLoss
 from torchrl_lapal.objectives.task_aware import TaskAwareSACLoss
 from torchrl_lapal.trainers.adversarial import AdversarialRewardUpdater, ImitationStep
-from torchrl_lapal.trainers.averaging import make_actor_average
+from torchrl_lapal.trainers.averaging import ActorAverage, make_actor_average
 from torchrl_lapal.trainers.configs import refuse_fast_only
 from torchrl_lapal.trainers.cvae import cvae_fit, train_cvae
 from torchrl_lapal.trainers.sac import SACUpdater
@@ -432,7 +431,7 @@ class ImitationRun:
     stored_keys: list
     policy_spec: TensorSpec
     cvae_metrics: dict = field(default_factory=dict)
-    actor_average: AveragedModel | None = None
+    actor_average: ActorAverage | None = None
 
     @property
     def eval_actor(self) -> nn.Module:

@@ -373,8 +373,9 @@ class SACConfig(_Checks):
     actor_average_decay: float = option(
         0.0,
         "decay of an exponential moving average of the actor's weights, updated after every "
-        "SAC update (e.g. 0.999); evaluations (eval.csv) and the saved policies use it, the "
-        "online actor collects and is evaluated too (eval_online.csv); 0: none",
+        "SAC update (e.g. 0.999): evaluated into eval.csv and saved as policy.* and "
+        "best_policy.*; the online actor collects, is evaluated too (eval_online.csv, twice "
+        "the evaluation time) and saved as online_policy.*; 0: none",
     )
     env_reward: bool = option(
         False, "oracle diagnostic: train SAC on the env's reward, no discriminator"
