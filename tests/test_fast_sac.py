@@ -619,7 +619,9 @@ def test_bf16_matmul_precision_changes_products_not_losses_beyond_rounding():
     # bf16 inputs (8-bit mantissa): products differ, by about 2^-8 of their size.
     err = (rounded - exact).abs().max() / exact.abs().max()
     if err < 1e-6:  # oneDNN reports bf16 support, yet some CPUs keep these products in fp32
-        pytest.skip(f"this CPU's matmuls stayed in fp32 under bf16 precision (relative error {err:.1e})")
+        pytest.skip(
+            f"this CPU's matmuls stayed in fp32 under bf16 precision (relative error {err:.1e})"
+        )
     assert 1e-5 < err < 2e-2
     assert not torch.equal(ref["loss_qvalue"], low["loss_qvalue"])  # the loss used bf16 products
     for key in ("loss_actor", "loss_qvalue", "loss_alpha"):
