@@ -469,7 +469,7 @@ def cmd_report(args) -> None:
         included.append(f"`{other}` ({', '.join(f'{a} seed {s}' for a, s in sorted(runs))})")
     if args.up_to is not None:
         curves = [c for c in curves if int(c["env_frames"]) <= args.up_to]
-    algos = sorted({c["algo"] for c in curves}, reverse=True)  # lapal before gail
+    algos = report_order({c["algo"] for c in curves})
     budgets = sorted(args.budgets or [max(int(c["env_frames"]) for c in curves)])
     lines = [
         f"Normalized return (expert = 1, random = 0), mean ± std over seeds (n = seeds), "
@@ -525,6 +525,12 @@ def cmd_report(args) -> None:
     (args.out / "table.md").write_text("\n".join(lines))
     print("\n".join(lines))
     plot(args.out / "curves.png", curves, envs, algos)
+
+
+def report_order(algos: set[str]) -> list[str]:
+    """Report rows and legend order: lapal before gail, each online actor after its own."""
+    bases = sorted({a.removesuffix(ONLINE) for a in algos}, reverse=True)
+    return [a for b in bases for a in (b, b + ONLINE) if a in algos]
 
 
 def frames_label(frames: int) -> str:

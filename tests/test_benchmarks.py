@@ -457,6 +457,13 @@ def test_report_adds_the_online_actor_of_a_run_with_an_actor_average(tmp_path):
     table = (tmp_path / "table.md").read_text()
     assert "| lapal | 0.900 (n=1) | 0.000 (n=1) | seed 0: 0.000 |" in table
     assert "| lapal_online | 0.400 (n=1) | 0.300 (n=1) | seed 0: 0.300 |" in table
+    assert table.index("| lapal |") < table.index("| lapal_online |")  # each after its own
+    assert imitation.report_order({"gail", "lapal_online", "lapal", "gail_online"}) == [
+        "lapal",
+        "lapal_online",
+        "gail",
+        "gail_online",
+    ]
 
 
 def test_report_reads_a_folder_whose_runs_are_all_unfinished(tmp_path):
