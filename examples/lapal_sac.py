@@ -453,7 +453,13 @@ def train(cfg: LapalSACConfig, algorithm, label: str, name: str, run: Path, t_st
             selected_by="the online actor at the end (policy.* is its moving average)",
         )
     (run / "summary.json").write_text(json.dumps(summary, indent=2))
-    plot_learning_curve(run / "eval.csv", run / "learning_curve.png", title=name)
+    online_csv = run / "eval_online.csv"
+    plot_learning_curve(
+        run / "eval.csv",
+        run / "learning_curve.png",
+        title=name,
+        online_csv=online_csv if online_csv.is_file() else None,
+    )
     print(json.dumps(summary, indent=2))
     return summary
 

@@ -19,7 +19,9 @@ CVAE's training; checked against :class:`torchrl_lapal.trainers.configs.Transfer
 ``policy.pt/json``, the latent policy, and ``cvae.pt/json``, the source latent space).
 ``source_policy=best`` takes the run's best-evaluated policy instead
 (``best_policy.*``, ``best_cvae.*``): it was chosen with the source env's own reward,
-which the imitation itself never sees, so say so when reporting it.
+which the imitation itself never sees, so say so when reporting it. ``source_policy=online``
+takes the online actor of a run with ``sac.actor_average_decay`` (``online_policy.*``, whose
+``policy.*`` is the moving average) with the run's final latent space (``cvae.*``).
 The target demonstrations (``demos_path``, default ``demos/<target>``) are loaded if they exist, else
 collected from the target expert (``env.expert_path``, default
 ``experts/<target>/expert``) and saved. A new
@@ -66,26 +68,36 @@ from torchrl_lapal.trainers import make_expert_policy, transfer_latent_policy
 from torchrl_lapal.trainers.configs import TransferConfig, flat_config, hydra_main, to_dict
 from torchrl_lapal.viz import render_episodes
 
+#: ``source_policy`` -> the source run's (policy, CVAE) file stems.
+SOURCE_FILES = {
+    "final": ("policy", "cvae"),
+    "best": ("best_policy", "best_cvae"),
+    "online": ("online_policy", "cvae"),  # the online actor; the latent space is the same
+}
+
 
 def main(cfg: TransferConfig) -> dict:
     source = Path(cfg.source_run)
-    prefix = "" if cfg.source_policy == "final" else "best_"
-    for name in (f"{prefix}policy.json", f"{prefix}cvae.json"):
+    policy_file, cvae_file = SOURCE_FILES[cfg.source_policy]
+    for name in (f"{policy_file}.json", f"{cvae_file}.json"):
         if not (source / name).is_file():
-            raise FileNotFoundError(
-                f"{source / name} not found: source_run must be a finished LAPAL run "
+            hint = (
+                "source_policy=online needs a run with sac.actor_average_decay"
+                if name.startswith("online_") and (source / "cvae.json").is_file()
+                else "source_run must be a finished LAPAL run "
                 "(GAIL runs have no latent space to transfer)"
             )
+            raise FileNotFoundError(f"{source / name} not found: {hint}")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     t0 = time.time()
     target_name = cfg.env.name
     target = env_folder_name(target_name)
     out = Path(cfg.out_dir or source / "transfer" / target)
-    source_policy_meta = policy_metadata(source / f"{prefix}policy")
-    latent_policy = load_policy(source / f"{prefix}policy", info=source_policy_meta)
-    source_cvae = load_cvae(source / f"{prefix}cvae").requires_grad_(False)
-    source_meta = json.loads((source / f"{prefix}cvae.json").read_text())
+    source_policy_meta = policy_metadata(source / policy_file)
+    latent_policy = load_policy(source / policy_file, info=source_policy_meta)
+    source_cvae = load_cvae(source / cvae_file).requires_grad_(False)
+    source_meta = json.loads((source / f"{cvae_file}.json").read_text())
     source_config = flat_config(json.loads((source / "config.json").read_text()))
     env_kwargs = dict(cfg.env.kwargs)
     batched = is_arm_reach(target_name)  # ArmReach runs its episodes as one batch

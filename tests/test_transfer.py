@@ -154,7 +154,13 @@ def test_transfer_script_end_to_end(tmp_path):
         "logger.backend=none",
         f"run.dir={tmp_path}",
     ]
-    proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "run.name=src")
+    # the source run keeps a moving average of its actor, so it has an online_policy.* too
+    proc = _run(
+        str(ROOT / "examples" / "lapal_sac.py"),
+        *tiny,
+        "run.name=src",
+        "sac.actor_average_decay=0.9",
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     # transfer the source run's best-evaluated policy (best_policy.*, best_cvae.*)
     best = json.loads((tmp_path / "src" / "best_policy.json").read_text())
@@ -180,8 +186,35 @@ def test_transfer_script_end_to_end(tmp_path):
     for name in ("table.md", "transfer.png", "target_cvae.pt", "target_cvae.json"):
         assert (out / name).is_file(), name
     assert (tmp_path / "target_demos" / "demonstrations.json").is_file()
+    # the online actor (online_policy.*) with the final latent space, on the same target demos
+    online = json.loads((tmp_path / "src" / "online_policy.json").read_text())
+    proc = _run(
+        str(ROOT / "examples" / "transfer.py"),
+        f"source_run={tmp_path / 'src'}",
+        "source_policy=online",
+        "env=ArmReach-3",
+        *(f"+env.kwargs.{k}={json.dumps(v).replace(' ', '')}" for k, v in TARGET.items()),
+        f"demos_path={tmp_path / 'target_demos'}",
+        "num_demos=8",
+        "episodes=4",
+        "env.max_episode_steps=50",
+        "progress=false",
+        f"out_dir={tmp_path / 'online'}",
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((tmp_path / "online" / "summary.json").read_text())
+    assert summary["source_policy"] == "online"
+    assert summary["source_policy_at_frames"] == online["frames"]
 
     proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "algo=gail", "run.name=gail")
     assert proc.returncode == 0, proc.stderr[-3000:]
     proc = _run(str(ROOT / "examples" / "transfer.py"), f"source_run={tmp_path / 'gail'}")
     assert proc.returncode != 0 and "GAIL runs have no latent space" in proc.stderr
+    plain = tmp_path / "no_average"  # a LAPAL run without the average: no online actor
+    plain.mkdir()
+    for name in ("policy.json", "cvae.json", "config.json"):
+        (plain / name).write_text((tmp_path / "src" / name).read_text())
+    proc = _run(
+        str(ROOT / "examples" / "transfer.py"), f"source_run={plain}", "source_policy=online"
+    )
+    assert proc.returncode != 0 and "needs a run with sac.actor_average_decay" in proc.stderr

@@ -102,3 +102,36 @@ def test_plot_training_scalars_draws_the_logged_panels_or_says_none_were(tmp_pat
     assert two[0] == one[0] and two[1] > one[1]
     with pytest.raises(ValueError, match="logged none of"):
         plot_training_scalars(tmp_path, tmp_path / "x.png", panels=(("sac/entropy",),))
+
+
+def test_learning_curve_draws_the_online_actor_beside_the_averaged_one(tmp_path, monkeypatch):
+    """``online_csv`` (a run's eval_online.csv) is a second curve with its own label."""
+    import matplotlib.figure
+
+    from torchrl_lapal.viz import plot_learning_curve
+
+    header = "env_frames,return_mean,return_std,expert_return,random_return\n"
+    (tmp_path / "eval.csv").write_text(header + "0,1.0,0.1,10,0\n100,5.0,0.5,10,0\n")
+    (tmp_path / "eval_online.csv").write_text(header + "0,1.0,0.1,10,0\n100,3.0,0.3,10,0\n")
+    drawn = []
+
+    def capture(fig, path, *args, **kwargs):
+        ax = fig.axes[0]
+        drawn.append([t.get_text() for t in ax.get_legend().get_texts()])
+        drawn.append([(line.get_label(), list(line.get_ydata())) for line in ax.get_lines()])
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", capture)
+    plot_learning_curve(
+        tmp_path / "eval.csv", tmp_path / "c.png", online_csv=tmp_path / "eval_online.csv"
+    )
+    labels, lines = drawn
+    assert labels[:2] == [
+        "averaged actor (deterministic; mean ± std over episodes)",
+        "online actor",
+    ]
+    assert lines[:2] == [(labels[0], [1.0, 5.0]), ("online actor", [1.0, 3.0])]
+    plot_learning_curve(tmp_path / "eval.csv", tmp_path / "c.png")  # without: one curve
+    assert [label for label, _ in drawn[3]][:2] == [
+        "policy (deterministic; mean ± std over episodes)",
+        "expert",
+    ]

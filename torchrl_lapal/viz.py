@@ -44,19 +44,38 @@ def read_eval_csv(path: str | Path) -> dict[str, list[float]]:
     }
 
 
-def plot_learning_curve(eval_csv: str | Path, out_png: str | Path, *, title: str = "") -> Path:
+def plot_learning_curve(
+    eval_csv: str | Path,
+    out_png: str | Path,
+    *,
+    title: str = "",
+    online_csv: str | Path | None = None,
+) -> Path:
     """Return vs env frames with a std band, the expert/random reference lines and, where
-    ``eval.csv`` has one, the success rate on a second axis."""
+    ``eval.csv`` has one, the success rate on a second axis.
+
+    ``online_csv``: a run's ``eval_online.csv`` (``sac.actor_average_decay``; ``eval.csv`` is
+    then the averaged actor's), drawn beside it as the online actor's curve."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cols = read_eval_csv(eval_csv)
-    x, m, s = cols["env_frames"], cols["return_mean"], cols["return_std"]
+    x = cols["env_frames"]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
-    ax.plot(x, m, marker="o", label="policy (deterministic; mean ± std over episodes)")
-    ax.fill_between(x, [a - b for a, b in zip(m, s)], [a + b for a, b in zip(m, s)], alpha=0.25)
+    curves = [(cols, "policy (deterministic; mean ± std over episodes)")]
+    if online_csv is not None:
+        curves = [
+            (cols, "averaged actor (deterministic; mean ± std over episodes)"),
+            (read_eval_csv(online_csv), "online actor"),
+        ]
+    for c, label in curves:
+        xs, ms, ss = c["env_frames"], c["return_mean"], c["return_std"]
+        ax.plot(xs, ms, marker="o", label=label)
+        ax.fill_between(
+            xs, [a - b for a, b in zip(ms, ss)], [a + b for a, b in zip(ms, ss)], alpha=0.25
+        )
     for key, style in (("expert_return", "--"), ("random_return", ":")):
         ref = cols.get(key, [float("nan")])[0]
         if ref == ref:  # absent (NaN) for expert training, which has no references

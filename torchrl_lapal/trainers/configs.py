@@ -677,7 +677,8 @@ class TransferConfig(_Checks):
     source_policy: str = option(
         "final",
         "final: the run's last policy (policy.*, cvae.*); best: its best-evaluated one "
-        "(best_policy.*, best_cvae.*), chosen with the source env's own reward",
+        "(best_policy.*, best_cvae.*), chosen with the source env's own reward; online: the "
+        "online actor of a run with sac.actor_average_decay (online_policy.*, cvae.*)",
     )
     demos_path: str | None = option(
         None, "target demonstrations folder, loaded if it exists, else written"
@@ -703,7 +704,7 @@ class TransferConfig(_Checks):
         if not self.source_run:
             raise ValueError("source_run=<a finished examples/lapal_sac.py run folder> is required")
         self.positive("num_demos", "episodes", "threads")
-        self.choice("source_policy", ("final", "best"))
+        self.choice("source_policy", ("final", "best", "online"))
         self.choice("target_init", ("scratch", "source"))
 
 
