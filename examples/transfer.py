@@ -157,6 +157,7 @@ def main(cfg: TransferConfig) -> dict:
         {
             "source_run": str(source),
             "source_policy": cfg.source_policy,
+            "source_files": [policy_file, cvae_file],
             "target_init": cfg.target_init,
             "source_policy_at_frames": source_policy_meta.get("frames"),
             "source_env": source_meta.get("env"),

@@ -464,6 +464,7 @@ def test_report_adds_the_online_actor_of_a_run_with_an_actor_average(tmp_path):
         "gail",
         "gail_online",
     ]
+    assert imitation.report_order({"lapal_online"}) == ["lapal_online"]  # without its base
 
 
 def test_report_reads_a_folder_whose_runs_are_all_unfinished(tmp_path):

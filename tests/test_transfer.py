@@ -181,6 +181,7 @@ def test_transfer_script_end_to_end(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["cvae_iterations"] == 50  # the source run's budget by default
     assert summary["source_policy"] == "best"
+    assert summary["source_files"] == ["best_policy", "best_cvae"]
     assert summary["source_policy_at_frames"] == best["frames"]
     assert summary["target_env_kwargs"] == TARGET
     for name in ("table.md", "transfer.png", "target_cvae.pt", "target_cvae.json"):
@@ -204,6 +205,7 @@ def test_transfer_script_end_to_end(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((tmp_path / "online" / "summary.json").read_text())
     assert summary["source_policy"] == "online"
+    assert summary["source_files"] == ["online_policy", "cvae"]  # not the averaged policy.*
     assert summary["source_policy_at_frames"] == online["frames"]
 
     proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "algo=gail", "run.name=gail")
