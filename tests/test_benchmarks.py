@@ -419,16 +419,22 @@ def test_tidy_curves_recompute_the_normalized_return_from_the_returns(tmp_path):
     assert curves[1]["normalized_return"] == "0.25"
 
 
+def _finished_run(out, rows, algo="lapal", seed=0, env="E", frames=200):
+    """A harness run folder with a summary.json and an eval.csv of ``rows``."""
+    run = out / "runs" / f"{env}__{algo}__{seed}"
+    run.mkdir(parents=True)
+    summary = {"env": env, "algo": algo, "seed": seed, "wall_s": 10.0, "env_frames": frames}
+    (run / "summary.json").write_text(json.dumps(summary))
+    (run / "eval.csv").write_text("env_frames,normalized_return\n" + rows)
+    return run
+
+
 def test_report_counts_a_run_continued_since_the_last_tidy_csvs(tmp_path):
     """``report`` reads the run folders, not CSVs left from an earlier ``run``."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import imitation
 
-    run = tmp_path / "runs" / "E__lapal__0"
-    run.mkdir(parents=True)
-    summary = {"env": "E", "algo": "lapal", "seed": 0, "wall_s": 10.0, "env_frames": 200}
-    (run / "summary.json").write_text(json.dumps(summary))
-    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.5\n")
+    run = _finished_run(tmp_path, "0,0.0\n100,0.5\n")
     imitation.write_tidy(tmp_path)  # what `run` leaves behind
     (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.5\n200,0.9\n")
     imitation.main(["report", "--out", str(tmp_path), "--budgets", "200"])  # continued by hand
@@ -441,11 +447,7 @@ def test_report_adds_the_online_actor_of_a_run_with_an_actor_average(tmp_path):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import imitation
 
-    run = tmp_path / "runs" / "E__lapal__0"
-    run.mkdir(parents=True)
-    summary = {"env": "E", "algo": "lapal", "seed": 0, "wall_s": 10.0, "env_frames": 200}
-    (run / "summary.json").write_text(json.dumps(summary))
-    (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.6\n200,0.9\n")
+    run = _finished_run(tmp_path, "0,0.0\n100,0.6\n200,0.9\n")
     (run / "eval_online.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.7\n200,0.4\n")
     results, curves = imitation.write_tidy(tmp_path)
     assert len(results) == 1  # one run: the online actor is a curve, not another result
@@ -490,11 +492,7 @@ def test_report_includes_another_folders_curves_up_to_a_frame_budget(tmp_path):
     import imitation
 
     def finished(out, algo, rows, env="E"):
-        run = out / "runs" / f"{env}__{algo}__0"
-        run.mkdir(parents=True)
-        summary = {"env": env, "algo": algo, "seed": 0, "wall_s": 10.0, "env_frames": 300}
-        (run / "summary.json").write_text(json.dumps(summary))
-        (run / "eval.csv").write_text("env_frames,normalized_return\n" + rows)
+        _finished_run(out, rows, algo, env=env, frames=300)
         imitation.write_tidy(out)
 
     here, there, elsewhere = tmp_path / "here", tmp_path / "there", tmp_path / "elsewhere"
@@ -531,11 +529,7 @@ def test_compare_tabulates_each_seed_beside_the_other_folders(tmp_path):
     import imitation
 
     def finished(out, algo, seed, rows):
-        run = out / "runs" / f"E__{algo}__{seed}"
-        run.mkdir(parents=True)
-        summary = {"env": "E", "algo": algo, "seed": seed, "wall_s": 10.0, "env_frames": 300}
-        (run / "summary.json").write_text(json.dumps(summary))
-        (run / "eval.csv").write_text("env_frames,normalized_return\n" + rows)
+        run = _finished_run(out, rows, algo, seed, frames=300)
         imitation.write_tidy(out)
         return run
 
