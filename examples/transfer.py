@@ -21,7 +21,7 @@ CVAE's training; checked against :class:`torchrl_lapal.trainers.configs.Transfer
 (``best_policy.*``, ``best_cvae.*``): it was chosen with the source env's own reward,
 which the imitation itself never sees, so say so when reporting it. ``source_policy=online``
 takes the online actor of a run with ``sac.actor_average_decay`` (``online_policy.*``, whose
-``policy.*`` is the moving average) with the run's final latent space (``cvae.*``).
+``policy.*`` is the moving average, and ``online_cvae.*``, the run's final latent space).
 The target demonstrations (``demos_path``, default ``demos/<target>``) are loaded if they exist, else
 collected from the target expert (``env.expert_path``, default
 ``experts/<target>/expert``) and saved. A new
@@ -68,17 +68,14 @@ from torchrl_lapal.trainers import make_expert_policy, transfer_latent_policy
 from torchrl_lapal.trainers.configs import TransferConfig, flat_config, hydra_main, to_dict
 from torchrl_lapal.viz import render_episodes
 
-#: ``source_policy`` -> the source run's (policy, CVAE) file stems.
-SOURCE_FILES = {
-    "final": ("policy", "cvae"),
-    "best": ("best_policy", "best_cvae"),
-    "online": ("online_policy", "cvae"),  # the online actor; the latent space is the same
-}
+#: ``source_policy`` -> the prefix of the source run's ``<prefix>policy.*`` and ``<prefix>cvae.*``.
+SOURCE_PREFIX = {"final": "", "best": "best_", "online": "online_"}
 
 
 def main(cfg: TransferConfig) -> dict:
     source = Path(cfg.source_run)
-    policy_file, cvae_file = SOURCE_FILES[cfg.source_policy]
+    prefix = SOURCE_PREFIX[cfg.source_policy]
+    policy_file, cvae_file = f"{prefix}policy", f"{prefix}cvae"
     for name in (f"{policy_file}.json", f"{cvae_file}.json"):
         if not (source / name).is_file():
             hint = (

@@ -164,18 +164,24 @@ def test_transfer_script_end_to_end(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     # transfer the source run's best-evaluated policy (best_policy.*, best_cvae.*)
     best = json.loads((tmp_path / "src" / "best_policy.json").read_text())
-    proc = _run(
-        str(ROOT / "examples" / "transfer.py"),
-        f"source_run={tmp_path / 'src'}",
-        "source_policy=best",
-        "env=ArmReach-3",
-        *(f"+env.kwargs.{k}={json.dumps(v).replace(' ', '')}" for k, v in TARGET.items()),
-        f"demos_path={tmp_path / 'target_demos'}",
-        "num_demos=8",
-        "episodes=4",
-        "env.max_episode_steps=50",
-        "progress=false",
-    )
+
+    def transfer(source_policy, *extra):
+        """transfer.py of the source run's ``source_policy`` onto the target, tiny budgets."""
+        return _run(
+            str(ROOT / "examples" / "transfer.py"),
+            f"source_run={tmp_path / 'src'}",
+            f"source_policy={source_policy}",
+            "env=ArmReach-3",
+            *(f"+env.kwargs.{k}={json.dumps(v).replace(' ', '')}" for k, v in TARGET.items()),
+            f"demos_path={tmp_path / 'target_demos'}",
+            "num_demos=8",
+            "episodes=4",
+            "env.max_episode_steps=50",
+            "progress=false",
+            *extra,
+        )
+
+    proc = transfer("best")
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = tmp_path / "src" / "transfer" / "armreach-3"
     summary = json.loads((out / "summary.json").read_text())
@@ -187,25 +193,13 @@ def test_transfer_script_end_to_end(tmp_path):
     for name in ("table.md", "transfer.png", "target_cvae.pt", "target_cvae.json"):
         assert (out / name).is_file(), name
     assert (tmp_path / "target_demos" / "demonstrations.json").is_file()
-    # the online actor (online_policy.*) with the final latent space, on the same target demos
+    # the online actor (online_policy.*, online_cvae.*: the final latent space), same target demos
     online = json.loads((tmp_path / "src" / "online_policy.json").read_text())
-    proc = _run(
-        str(ROOT / "examples" / "transfer.py"),
-        f"source_run={tmp_path / 'src'}",
-        "source_policy=online",
-        "env=ArmReach-3",
-        *(f"+env.kwargs.{k}={json.dumps(v).replace(' ', '')}" for k, v in TARGET.items()),
-        f"demos_path={tmp_path / 'target_demos'}",
-        "num_demos=8",
-        "episodes=4",
-        "env.max_episode_steps=50",
-        "progress=false",
-        f"out_dir={tmp_path / 'online'}",
-    )
+    proc = transfer("online", f"out_dir={tmp_path / 'online'}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((tmp_path / "online" / "summary.json").read_text())
     assert summary["source_policy"] == "online"
-    assert summary["source_files"] == ["online_policy", "cvae"]  # not the averaged policy.*
+    assert summary["source_files"] == ["online_policy", "online_cvae"]  # not the averaged policy.*
     assert summary["source_policy_at_frames"] == online["frames"]
 
     proc = _run(str(ROOT / "examples" / "lapal_sac.py"), *tiny, "algo=gail", "run.name=gail")

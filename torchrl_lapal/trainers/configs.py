@@ -678,7 +678,7 @@ class TransferConfig(_Checks):
         "final",
         "final: the run's last policy (policy.*, cvae.*); best: its best-evaluated one "
         "(best_policy.*, best_cvae.*), chosen with the source env's own reward; online: the "
-        "online actor of a run with sac.actor_average_decay (online_policy.*, cvae.*)",
+        "online actor of a run with sac.actor_average_decay (online_policy.*, online_cvae.*)",
     )
     demos_path: str | None = option(
         None, "target demonstrations folder, loaded if it exists, else written"
