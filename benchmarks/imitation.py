@@ -45,6 +45,7 @@ updates in between, so the table shows what went before a fall.
 from __future__ import annotations
 
 import argparse
+import bisect
 import csv
 import json
 import shlex
@@ -275,23 +276,26 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
     gives its curve alone, so it can be drawn and compared up to where it got. A run with
     ``sac.actor_average_decay`` adds its online actor's curve as algo ``<algo>_online``.
     """
-    results, curves = [], []
-    for summary in sorted((out / "runs").glob("*/summary.json")):
-        if not finished(summary.parent):
-            continue
-        row = {**json.loads(summary.read_text()), "run": summary.parent.name}
-        # A resumed run's summary has the last session's wall_s and the whole run's total.
-        row["wall_s"] = row.get("total_wall_s", row["wall_s"])
-        row["algo"] = run_algo(summary.parent, row.get("algo", ""))
-        results.append(row)
-        if not (summary.parent / "eval.csv").is_file():  # a summary alone: no curve to draw
-            print(f"warning: {summary.parent} has a summary.json but no eval.csv", file=sys.stderr)
-            continue
-        curves += _run_curve(summary.parent, row["env"], row["algo"], row["seed"], True)
-    for eval_csv in sorted((out / "runs").glob("*/eval.csv")):
-        run = eval_csv.parent
+    results, curves, unfinished = [], [], []
+    runs = {
+        p.parent
+        for pattern in ("*/summary.json", "*/eval.csv")
+        for p in (out / "runs").glob(pattern)
+    }
+    for run in sorted(runs):
         done, stopped = run_state(run)
-        if done:  # in the loop above
+        if done:
+            row = {**json.loads((run / "summary.json").read_text()), "run": run.name}
+            # A resumed run's summary has the last session's wall_s and the whole run's total.
+            row["wall_s"] = row.get("total_wall_s", row["wall_s"])
+            row["algo"] = run_algo(run, row.get("algo", ""))
+            results.append(row)
+            if not (run / "eval.csv").is_file():  # a summary alone: no curve to draw
+                print(f"warning: {run} has a summary.json but no eval.csv", file=sys.stderr)
+                continue
+            curves += _run_curve(run, row["env"], row["algo"], row["seed"], True)
+            continue
+        if not (run / "eval.csv").is_file():
             continue
         if stopped is not None:  # its summary says what it ran
             env, seed, algo = (
@@ -319,7 +323,8 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
                 f"{curve[-1]['env_frames']} frames joins curves.csv, not results.csv",
                 file=sys.stderr,
             )
-        curves += curve
+        unfinished += curve
+    curves += unfinished  # finished runs' curves first, then those of unfinished runs
     for name, rows, keys in (
         ("results.csv", results, RESULT_KEYS),
         ("curves.csv", curves, list(curves[0]) if curves else CURVE_KEYS),
@@ -581,19 +586,14 @@ def _at_evaluations(run: Path, names: tuple[str, ...], frames: list[int]) -> lis
         scalars = read_scalars(run / "logs")
     except ValueError:  # no rows in them yet
         return [{} for _ in names]
-    out = []
+    out, ordered = [], sorted(frames)
     for name in names:
         steps, values = scalars.get(f"discriminator/{name}", ([], []))
-        at, previous = {}, None
-        for frame in sorted(frames):
-            logged = [
-                v
-                for s, v in zip(steps, values)
-                if s <= frame and (previous is None or s > previous)
-            ]
-            if logged:
-                at[frame] = logged[-1]
-            previous = frame
+        at = {}
+        for step, value in zip(steps, values):  # in logged order: the last one wins
+            i = bisect.bisect_left(ordered, step)  # the first evaluation at or after it
+            if i < len(ordered):
+                at[ordered[i]] = value
         out.append(at)
     return out
 

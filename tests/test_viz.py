@@ -135,3 +135,27 @@ def test_learning_curve_draws_the_online_actor_beside_the_averaged_one(tmp_path,
         "policy (deterministic; mean ± std over episodes)",
         "expert",
     ]
+
+
+def test_learning_curve_draws_both_actors_success_rates(tmp_path, monkeypatch):
+    """With a success test, the second axis has the online actor's rate beside the averaged one's."""
+    import matplotlib.figure
+
+    from torchrl_lapal.viz import plot_learning_curve
+
+    header = "env_frames,return_mean,return_std,expert_return,random_return,success_rate\n"
+    (tmp_path / "eval.csv").write_text(header + "0,1.0,0.1,10,0,0.0\n100,5.0,0.5,10,0,0.6\n")
+    (tmp_path / "eval_online.csv").write_text(header + "0,1.0,0.1,10,0,0.2\n100,3,0.3,10,0,0.4\n")
+    drawn = []
+
+    def capture(fig, path, *args, **kwargs):
+        twin = fig.axes[1]
+        drawn.append([(line.get_label(), list(line.get_ydata())) for line in twin.get_lines()])
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", capture)
+    plot_learning_curve(
+        tmp_path / "eval.csv", tmp_path / "c.png", online_csv=tmp_path / "eval_online.csv"
+    )
+    assert drawn[0] == [("success rate", [0.0, 0.6]), ("success rate, online actor", [0.2, 0.4])]
+    plot_learning_curve(tmp_path / "eval.csv", tmp_path / "c.png")
+    assert drawn[1] == [("success rate", [0.0, 0.6])]

@@ -52,7 +52,7 @@ def plot_learning_curve(
     online_csv: str | Path | None = None,
 ) -> Path:
     """Return vs env frames with a std band, the expert/random reference lines and, where
-    ``eval.csv`` has one, the success rate on a second axis.
+    ``eval.csv`` has one, the success rate on a second axis (the online actor's too).
 
     ``online_csv``: a run's ``eval_online.csv`` (``sac.actor_average_decay``; ``eval.csv`` is
     then the averaged actor's), drawn beside it as the online actor's curve."""
@@ -62,7 +62,6 @@ def plot_learning_curve(
     import matplotlib.pyplot as plt
 
     cols = read_eval_csv(eval_csv)
-    x = cols["env_frames"]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
     curves = [(cols, "policy (deterministic; mean ± std over episodes)")]
     if online_csv is not None:
@@ -86,10 +85,15 @@ def plot_learning_curve(
     ax.set_ylabel("return")
     ax.set_title(title, fontsize=9)
     handles, labels = ax.get_legend_handles_labels()
-    success = cols.get("success_rate", [])
-    if any(v == v for v in success):  # the task has a success test (Door)
+    rates = [
+        (c["env_frames"], c.get("success_rate", []), name)
+        for (c, _), name in zip(curves, ("success rate", "success rate, online actor"))
+    ]
+    if any(v == v for _, rate, _ in rates for v in rate):  # a success test (Door)
         twin = ax.twinx()
-        twin.plot(x, success, color="tab:green", marker=".", ls="--", label="success rate")
+        for (xs, rate, name), color in zip(rates, ("tab:green", "tab:olive")):
+            if any(v == v for v in rate):
+                twin.plot(xs, rate, color=color, marker=".", ls="--", label=name)
         twin.set_ylim(-0.05, 1.05)
         twin.set_ylabel("success rate")
         h, lab = twin.get_legend_handles_labels()
