@@ -194,6 +194,13 @@ def test_runs_stopped_by_the_wall_clock_are_unfinished_and_resumed(tmp_path, mon
     assert sorted(
         (c["seed"], c["algo"], c["finished"]) for c in curves if c["env_frames"] != "0"
     ) == [(0, "lapal", 1), (1, "lapal", 0), (2, "lapal", 1), (3, "gail", 0)]
+    # finished runs' curves first, then the unfinished ones, each in folder order
+    assert [(c["seed"], c["finished"]) for c in curves if c["env_frames"] != "0"] == [
+        (0, 1),
+        (2, 1),
+        (3, 0),
+        (1, 0),
+    ]
     assert "E__lapal__1 is unfinished (stopped by collector.max_wall_s)" in capsys.readouterr().err
     launched = []
     monkeypatch.setattr(imitation.subprocess, "Popen", lambda cmd, **kw: launched.append(cmd))
