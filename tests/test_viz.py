@@ -104,34 +104,44 @@ def test_plot_training_scalars_draws_the_logged_panels_or_says_none_were(tmp_pat
         plot_training_scalars(tmp_path, tmp_path / "x.png", panels=(("sac/entropy",),))
 
 
-def test_learning_curve_draws_the_online_actor_beside_the_averaged_one(tmp_path, monkeypatch):
-    """``online_csv`` (a run's eval_online.csv) is a second curve with its own label."""
+def _learning_curves(tmp_path, monkeypatch, header, rows, online_rows):
+    """eval.csv and eval_online.csv of ``rows``, and the figures plot_learning_curve saves."""
     import matplotlib.figure
 
+    (tmp_path / "eval.csv").write_text(header + rows)
+    (tmp_path / "eval_online.csv").write_text(header + online_rows)
+    figures = []
+    monkeypatch.setattr(
+        matplotlib.figure.Figure, "savefig", lambda fig, *a, **k: figures.append(fig)
+    )
+    return figures
+
+
+def test_learning_curve_draws_the_online_actor_beside_the_averaged_one(tmp_path, monkeypatch):
+    """``online_csv`` (a run's eval_online.csv) is a second curve with its own label."""
     from torchrl_lapal.viz import plot_learning_curve
 
     header = "env_frames,return_mean,return_std,expert_return,random_return\n"
-    (tmp_path / "eval.csv").write_text(header + "0,1.0,0.1,10,0\n100,5.0,0.5,10,0\n")
-    (tmp_path / "eval_online.csv").write_text(header + "0,1.0,0.1,10,0\n100,3.0,0.3,10,0\n")
-    drawn = []
-
-    def capture(fig, path, *args, **kwargs):
-        ax = fig.axes[0]
-        drawn.append([t.get_text() for t in ax.get_legend().get_texts()])
-        drawn.append([(line.get_label(), list(line.get_ydata())) for line in ax.get_lines()])
-
-    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", capture)
+    figures = _learning_curves(
+        tmp_path,
+        monkeypatch,
+        header,
+        "0,1.0,0.1,10,0\n100,5.0,0.5,10,0\n",
+        "0,1.0,0.1,10,0\n100,3.0,0.3,10,0\n",
+    )
     plot_learning_curve(
         tmp_path / "eval.csv", tmp_path / "c.png", online_csv=tmp_path / "eval_online.csv"
     )
-    labels, lines = drawn
+    ax = figures[0].axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    lines = [(line.get_label(), list(line.get_ydata())) for line in ax.get_lines()]
     assert labels[:2] == [
         "averaged actor (deterministic; mean ± std over episodes)",
         "online actor",
     ]
     assert lines[:2] == [(labels[0], [1.0, 5.0]), ("online actor", [1.0, 3.0])]
     plot_learning_curve(tmp_path / "eval.csv", tmp_path / "c.png")  # without: one curve
-    assert [label for label, _ in drawn[3]][:2] == [
+    assert [line.get_label() for line in figures[1].axes[0].get_lines()][:2] == [
         "policy (deterministic; mean ± std over episodes)",
         "expert",
     ]
@@ -139,23 +149,26 @@ def test_learning_curve_draws_the_online_actor_beside_the_averaged_one(tmp_path,
 
 def test_learning_curve_draws_both_actors_success_rates(tmp_path, monkeypatch):
     """With a success test, the second axis has the online actor's rate beside the averaged one's."""
-    import matplotlib.figure
-
     from torchrl_lapal.viz import plot_learning_curve
 
     header = "env_frames,return_mean,return_std,expert_return,random_return,success_rate\n"
-    (tmp_path / "eval.csv").write_text(header + "0,1.0,0.1,10,0,0.0\n100,5.0,0.5,10,0,0.6\n")
-    (tmp_path / "eval_online.csv").write_text(header + "0,1.0,0.1,10,0,0.2\n100,3,0.3,10,0,0.4\n")
-    drawn = []
+    figures = _learning_curves(
+        tmp_path,
+        monkeypatch,
+        header,
+        "0,1.0,0.1,10,0,0.0\n100,5.0,0.5,10,0,0.6\n",
+        "0,1.0,0.1,10,0,0.2\n100,3,0.3,10,0,0.4\n",
+    )
 
-    def capture(fig, path, *args, **kwargs):
-        twin = fig.axes[1]
-        drawn.append([(line.get_label(), list(line.get_ydata())) for line in twin.get_lines()])
+    def rates(fig):
+        return [(line.get_label(), list(line.get_ydata())) for line in fig.axes[1].get_lines()]
 
-    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", capture)
     plot_learning_curve(
         tmp_path / "eval.csv", tmp_path / "c.png", online_csv=tmp_path / "eval_online.csv"
     )
-    assert drawn[0] == [("success rate", [0.0, 0.6]), ("success rate, online actor", [0.2, 0.4])]
+    assert rates(figures[0]) == [
+        ("success rate", [0.0, 0.6]),
+        ("success rate, online actor", [0.2, 0.4]),
+    ]
     plot_learning_curve(tmp_path / "eval.csv", tmp_path / "c.png")
-    assert drawn[1] == [("success rate", [0.0, 0.6])]
+    assert rates(figures[1]) == [("success rate", [0.0, 0.6])]

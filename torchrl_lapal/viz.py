@@ -85,15 +85,16 @@ def plot_learning_curve(
     ax.set_ylabel("return")
     ax.set_title(title, fontsize=9)
     handles, labels = ax.get_legend_handles_labels()
-    rates = [
-        (c["env_frames"], c.get("success_rate", []), name)
-        for (c, _), name in zip(curves, ("success rate", "success rate, online actor"))
+    styles = (("success rate", "tab:green"), ("success rate, online actor", "tab:olive"))
+    rates = [  # the curves with a success test (Door); NaN where the task has none
+        (c["env_frames"], c["success_rate"], name, color)
+        for (c, _), (name, color) in zip(curves, styles)
+        if any(v == v for v in c.get("success_rate", []))
     ]
-    if any(v == v for _, rate, _ in rates for v in rate):  # a success test (Door)
+    if rates:
         twin = ax.twinx()
-        for (xs, rate, name), color in zip(rates, ("tab:green", "tab:olive")):
-            if any(v == v for v in rate):
-                twin.plot(xs, rate, color=color, marker=".", ls="--", label=name)
+        for xs, rate, name, color in rates:
+            twin.plot(xs, rate, color=color, marker=".", ls="--", label=name)
         twin.set_ylim(-0.05, 1.05)
         twin.set_ylabel("success rate")
         h, lab = twin.get_legend_handles_labels()
