@@ -47,7 +47,7 @@ def sweeps(out: Path, n: int, algo: str, seeds: list[int], args) -> list[tuple[l
         if stopped is not None:
             if continue_stopped(run, stopped, args.overrides):
                 resumed.append(s)
-        elif not done:
+        elif done is None:
             fresh.append(s)
     name = f"ArmReach-{n}__{algo}__${{seed}}"  # Hydra fills in each run's seed
     todo = []

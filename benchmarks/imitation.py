@@ -118,17 +118,25 @@ def example_command(
     ]
 
 
-def wall_stopped(run: Path) -> dict | None:
-    """The summary of a run that ``collector.max_wall_s`` stopped short of its frames, else None.
-
-    Such a run wrote a ``summary.json`` (``stopped_by_max_wall_s: true``) but is not finished:
-    the harness resumes it and leaves it out of ``results.csv``, like a run without a summary.
-    """
+def read_summary(run: Path) -> dict | None:
+    """A run folder's ``summary.json`` as a dict, or None where there is none or it is unreadable."""
     try:
         summary = json.loads((run / "summary.json").read_text())
     except (OSError, ValueError):
         return None
-    if not isinstance(summary, dict) or not summary.get("stopped_by_max_wall_s"):
+    return summary if isinstance(summary, dict) else None
+
+
+def wall_stopped(run: Path, summary: dict | None = None) -> dict | None:
+    """The summary of a run that ``collector.max_wall_s`` stopped short of its frames, else None.
+
+    Such a run wrote a ``summary.json`` (``stopped_by_max_wall_s: true``) but is not finished:
+    the harness resumes it and leaves it out of ``results.csv``, like a run without a summary.
+    ``summary`` is the run's summary where the caller has read it already.
+    """
+    if summary is None:
+        summary = read_summary(run)
+    if summary is None or not summary.get("stopped_by_max_wall_s"):
         return None
     # Only for such a summary: the configs module pulls in torch, which the harness otherwise
     # does without.
@@ -153,16 +161,18 @@ def max_wall_s(overrides: list[str]) -> float | None:
     return value
 
 
-def run_state(run: Path) -> tuple[bool, dict | None]:
-    """``(finished, stopped)`` of a run folder: finished when it holds a summary that the
-    clock did not stop short; ``stopped`` is :func:`wall_stopped`'s summary (or None)."""
-    stopped = wall_stopped(run)
-    return stopped is None and (run / "summary.json").is_file(), stopped
+def run_state(run: Path) -> tuple[dict | None, dict | None]:
+    """``(summary, stopped)`` of a run folder: ``summary`` is its summary where the run
+    finished (a summary that the clock did not stop short), else None; ``stopped`` is
+    :func:`wall_stopped`'s summary (or None). The summary is read once."""
+    summary = read_summary(run)
+    stopped = wall_stopped(run, summary)
+    return (summary if stopped is None else None), stopped
 
 
 def finished(run: Path) -> bool:
     """Whether a run folder holds a finished run: a summary, not one stopped by the clock."""
-    return run_state(run)[0]
+    return run_state(run)[0] is not None
 
 
 def continue_stopped(run: Path, stopped: dict, overrides: list[str]) -> bool:
@@ -190,7 +200,9 @@ def launch(out: Path, env: str, algo: str, seed: int, args) -> subprocess.Popen 
     name = f"{env}__{algo}__{seed}"
     run = out / "runs" / name
     done, stopped = run_state(run)
-    if done or (stopped is not None and not continue_stopped(run, stopped, args.overrides)):
+    if done is not None or (
+        stopped is not None and not continue_stopped(run, stopped, args.overrides)
+    ):
         return None
     if (run / "checkpoint.pt").is_file():  # crashed or stopped by the clock: continue
         resume = ["run.resume=true"]
@@ -284,8 +296,8 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
     }
     for run in sorted(runs):
         done, stopped = run_state(run)
-        if done:
-            row = {**json.loads((run / "summary.json").read_text()), "run": run.name}
+        if done is not None:
+            row = {**done, "run": run.name}
             # A resumed run's summary has the last session's wall_s and the whole run's total.
             row["wall_s"] = row.get("total_wall_s", row["wall_s"])
             row["algo"] = run_algo(run, row.get("algo", ""))
@@ -310,12 +322,12 @@ def write_tidy(out: Path) -> tuple[list[dict], list[dict]]:
                 env, seed = config["env"]["name"], config["seed"]
             except (OSError, ValueError, KeyError, TypeError) as err:
                 print(
-                    f"warning: {run} has no summary.json and no readable config.json ({err}): "
+                    f"warning: {run} has no readable summary.json and no readable config.json ({err}): "
                     "left out",
                     file=sys.stderr,
                 )
                 continue
-            algo, why = run_algo(run, _unfinished_label(run, config)), "no summary.json"
+            algo, why = run_algo(run, _unfinished_label(run, config)), "no readable summary.json"
         curve = _run_curve(run, env, algo, seed, False)
         if curve:
             print(

@@ -138,18 +138,22 @@ def test_tidy_results_count_a_resumed_runs_whole_wall_time(tmp_path):
 
 
 def test_tidy_curves_include_unfinished_runs_but_not_their_results(tmp_path, capsys):
-    """A run stopped by hand (eval.csv, config.json, no summary) is drawn, not tabulated."""
+    """A run stopped by hand (eval.csv, config.json, no summary) is drawn, not tabulated; so
+    is one whose summary.json was cut off mid-write (a crash), rather than failing the report."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from imitation import write_tidy
 
-    done, stopped, bare = (
-        tmp_path / "runs" / f"E__{a}__{s}" for a, s in (("lapal", 0), ("lapal", 1), ("gail", 0))
+    done, stopped, bare, torn = (
+        tmp_path / "runs" / f"E__{a}__{s}"
+        for a, s in (("lapal", 0), ("lapal", 1), ("gail", 0), ("lapal", 2))
     )
-    for run in (done, stopped, bare):
+    for run in (done, stopped, bare, torn):
         run.mkdir(parents=True)
         (run / "eval.csv").write_text("env_frames,normalized_return\n0,0.0\n100,0.5\n")
     (done / "summary.json").write_text(json.dumps({"env": "E", "seed": 0, "wall_s": 1.0}))
     (stopped / "config.json").write_text(json.dumps({"env": {"name": "E"}, "seed": 1}))
+    (torn / "config.json").write_text(json.dumps({"env": {"name": "E"}, "seed": 2}))
+    (torn / "summary.json").write_text('{"env": "E", "seed": 2, "wa')
     results, curves = write_tidy(tmp_path)
     assert [r["run"] for r in results] == ["E__lapal__0"]
     assert sorted((c["algo"], c["seed"], c["env_frames"]) for c in curves) == [
@@ -157,10 +161,13 @@ def test_tidy_curves_include_unfinished_runs_but_not_their_results(tmp_path, cap
         ("lapal", 0, "100"),
         ("lapal", 1, "0"),
         ("lapal", 1, "100"),
+        ("lapal", 2, "0"),
+        ("lapal", 2, "100"),
     ]
     err = capsys.readouterr().err
     assert "E__lapal__1 is unfinished" in err and "up to 100 frames" in err
-    assert "E__gail__0 has no summary.json and no readable config.json" in err
+    assert "E__lapal__2 is unfinished (no readable summary.json)" in err
+    assert "E__gail__0 has no readable summary.json and no readable config.json" in err
 
 
 def test_runs_stopped_by_the_wall_clock_are_unfinished_and_resumed(tmp_path, monkeypatch, capsys):
