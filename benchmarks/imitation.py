@@ -28,9 +28,10 @@ the budget yet are left out of that column (its ``n`` says how many seeds count)
 ``report --include <folder>`` adds another folder's curves (same env) to the table and
 figure, and ``--up-to <frames>`` leaves out later evaluations, so runs made elsewhere
 are compared at equal frames.
-``compare --out <folder> --against <other>`` writes ``<out>/compare.md``: per evaluation,
-each seed's normalized return here beside the same seed's in the other folder (one
-algorithm each, or ``--algo``), with this folder's discriminator accuracy on agent /
+``compare --out <folder> --against <other> [<other> ...]`` writes ``<out>/compare.md``: per
+evaluation, each seed's normalized return here beside the same seed's in the other folder
+(several folders join their curves, e.g. a folder's runs and the kept curves of runs whose
+folders are gone; one algorithm each, or ``--algo``), with this folder's discriminator accuracy on agent /
 expert batches where its runs' training logs are present, and each seed's mean over its
 evaluations after frame 0 in each folder, up to the earlier of the two last ones.
 Extra ``group.key=value`` arguments after ``run``'s options go to ``examples/lapal_sac.py``
@@ -611,20 +612,30 @@ def _at_evaluations(run: Path, names: tuple[str, ...], frames: list[int]) -> lis
 
 
 def cmd_compare(args) -> None:
-    for folder in (args.out, args.against):
+    for folder in (args.out, *args.against):
         if (folder / "runs").is_dir():  # runs resumed by hand since the last `run` count
             write_tidy(folder)
-    here, there = read_csv(args.out / "curves.csv"), read_csv(args.against / "curves.csv")
-    envs = sorted({c["env"] for c in here}), sorted({c["env"] for c in there})
-    if envs[0] != envs[1] or len(envs[0]) != 1:
-        raise SystemExit(
-            f"{args.out} holds {envs[0]}, {args.against} {envs[1]}: one env each, the same"
-        )
+    here = read_csv(args.out / "curves.csv")
+    envs = {c["env"] for c in here}
+    if len(envs) != 1:
+        raise SystemExit(f"{args.out} holds {sorted(envs)}: one env, the same as --against's")
     algo, mine = _one_algo(here, args.algo, args.out)
-    _, theirs = _one_algo(there, args.algo, args.against)
+    theirs: dict[str, dict[int, float]] = {}
+    for folder in args.against:  # several: one folder's runs and another's kept curves
+        there = read_csv(folder / "curves.csv")
+        if {c["env"] for c in there} != envs:
+            raise SystemExit(
+                f"{args.out} holds {sorted(envs)}, {folder} {sorted({c['env'] for c in there})}:"
+                " one env each, the same"
+            )
+        _, seeds = _one_algo(there, args.algo, folder)
+        if clash := sorted(set(theirs) & set(seeds), key=int):
+            raise SystemExit(f"--against: seeds {clash} are in more than one of its folders")
+        theirs.update(seeds)
     seeds = sorted(set(mine) & set(theirs), key=int)
     if not seeds:
-        raise SystemExit(f"no seed is in both {args.out} ({sorted(mine)}) and {args.against}")
+        against = ", ".join(str(f) for f in args.against)
+        raise SystemExit(f"no seed is in both {args.out} ({sorted(mine)}) and {against}")
     name_here, name_there = args.names
     env = here[0]["env"]
     accuracy = {}  # this folder's discriminator accuracy at evaluation frames, where logged
@@ -641,7 +652,8 @@ def cmd_compare(args) -> None:
     header += [f"D accuracy agent / expert, {name_here}, seed {seed}" for seed in accuracy]
     lines = [
         f"Normalized return (expert = 1, random = 0) per evaluation, {env}: `{args.out}` "
-        f"({name_here}) against `{args.against}` ({name_there}), the same seeds.",
+        f"({name_here}) against {' and '.join(f'`{f}`' for f in args.against)} ({name_there}), "
+        "the same seeds.",
         "",
         "| " + " | ".join(header) + " |",
         "|" + "---|" * len(header),
@@ -835,7 +847,13 @@ def parser() -> argparse.ArgumentParser:
     )
     c = sub.add_parser("compare", help="per-evaluation table of <out> against another folder")
     c.add_argument("--out", type=Path, required=True)
-    c.add_argument("--against", type=Path, required=True, help="the other benchmark folder")
+    c.add_argument(
+        "--against",
+        type=Path,
+        nargs="+",
+        required=True,
+        help="the other benchmark folder(s); several join their curves (no seed in two)",
+    )
     c.add_argument("--algo", default=None, help="the algorithm to compare (default: the only one)")
     c.add_argument(
         "--names",

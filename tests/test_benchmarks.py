@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -575,6 +576,17 @@ def test_compare_tabulates_each_seed_beside_the_other_folders(tmp_path):
         {100: 0.9, 150: 0.95}
     ]
     assert imitation._at_evaluations(run, ("loss_discriminator",), [100]) == [{}]  # not logged
+    # several --against folders join their seeds: seed 1 from a folder of kept curves alone
+    kept = tmp_path / "kept"
+    finished(kept, "lapal_task_aware", 1, "0,0.1\n100,0.3\n")
+    shutil.rmtree(kept / "runs")
+    imitation.main(["compare", "--out", str(here), "--against", str(there), str(kept)])
+    table = (here / "compare.md").read_text()
+    assert f"against `{there}` and `{kept}` (there)" in table
+    assert "| 100 | 0.200 | 0.100 | 0.400 | 0.300 |" in table  # seed 1 has no logged accuracy
+    assert "- seed 1, to 100: here 0.400 (1 evaluations), there 0.300 (1)" in table
+    with pytest.raises(SystemExit, match="seeds \\['1'\\] are in more than one"):
+        imitation.main(["compare", "--out", str(here), "--against", str(kept), str(kept)])
     other = tmp_path / "other"
     finished(other, "lapal_task_aware", 5, "0,0.0\n")
     with pytest.raises(SystemExit, match="no seed is in both"):
