@@ -29,9 +29,10 @@ the budget yet are left out of that column (its ``n`` says how many seeds count)
 figure, and ``--up-to <frames>`` leaves out later evaluations, so runs made elsewhere
 are compared at equal frames.
 ``compare --out <folder> --against <other> [<other> ...]`` writes ``<out>/compare.md``: per
-evaluation, each seed's normalized return here beside the same seed's in the other folder
-(several folders join their curves, e.g. a folder's runs and the kept curves of runs whose
-folders are gone; one algorithm each, or ``--algo``), with this folder's discriminator accuracy on agent /
+evaluation, each seed's normalized return here beside the same seed's in the other
+folder(s) (several join their curves, e.g. a folder's runs and the kept curves of runs whose
+folders are gone: the same algorithm in each, and a seed in two of them is an error; one
+algorithm each, or ``--algo``), with this folder's discriminator accuracy on agent /
 expert batches where its runs' training logs are present, and each seed's mean over its
 evaluations after frame 0 in each folder, up to the earlier of the two last ones.
 Extra ``group.key=value`` arguments after ``run``'s options go to ``examples/lapal_sac.py``
@@ -128,14 +129,17 @@ def read_summary(run: Path) -> dict | None:
     return summary if isinstance(summary, dict) else None
 
 
-def wall_stopped(run: Path, summary: dict | None = None) -> dict | None:
+_UNREAD: dict = {}  # wall_stopped's default: the caller has not read the summary
+
+
+def wall_stopped(run: Path, summary: dict | None = _UNREAD) -> dict | None:
     """The summary of a run that ``collector.max_wall_s`` stopped short of its frames, else None.
 
     Such a run wrote a ``summary.json`` (``stopped_by_max_wall_s: true``) but is not finished:
     the harness resumes it and leaves it out of ``results.csv``, like a run without a summary.
-    ``summary`` is the run's summary where the caller has read it already.
+    ``summary`` is what :func:`read_summary` gave, where the caller has read it already.
     """
-    if summary is None:
+    if summary is _UNREAD:
         summary = read_summary(run)
     if summary is None or not summary.get("stopped_by_max_wall_s"):
         return None
@@ -165,7 +169,9 @@ def max_wall_s(overrides: list[str]) -> float | None:
 def run_state(run: Path) -> tuple[dict | None, dict | None]:
     """``(summary, stopped)`` of a run folder: ``summary`` is its summary where the run
     finished (a summary that the clock did not stop short), else None; ``stopped`` is
-    :func:`wall_stopped`'s summary (or None). The summary is read once."""
+    :func:`wall_stopped`'s summary (or None). The summary is read once. A summary that cannot
+    be read (cut off mid-write by a crash) counts as none: the run is unfinished, resumed from
+    its checkpoint by ``run`` (or started over where there is none) and drawn, not tabulated."""
     summary = read_summary(run)
     stopped = wall_stopped(run, summary)
     return (summary if stopped is None else None), stopped
@@ -621,6 +627,8 @@ def cmd_compare(args) -> None:
         raise SystemExit(f"{args.out} holds {sorted(envs)}: one env, the same as --against's")
     algo, mine = _one_algo(here, args.algo, args.out)
     theirs: dict[str, dict[int, float]] = {}
+    where: dict[str, Path] = {}  # seed -> the --against folder that holds it
+    algos_there = set()
     for folder in args.against:  # several: one folder's runs and another's kept curves
         there = read_csv(folder / "curves.csv")
         if {c["env"] for c in there} != envs:
@@ -628,10 +636,17 @@ def cmd_compare(args) -> None:
                 f"{args.out} holds {sorted(envs)}, {folder} {sorted({c['env'] for c in there})}:"
                 " one env each, the same"
             )
-        _, seeds = _one_algo(there, args.algo, folder)
-        if clash := sorted(set(theirs) & set(seeds), key=int):
-            raise SystemExit(f"--against: seeds {clash} are in more than one of its folders")
+        algo_there, seeds = _one_algo(there, args.algo, folder)
+        algos_there.add(algo_there)
+        if len(algos_there) > 1:
+            raise SystemExit(
+                f"--against folders hold different algorithms {sorted(algos_there)}: "
+                "pick one with --algo"
+            )
+        for seed in sorted(set(theirs) & set(seeds), key=int):
+            raise SystemExit(f"--against: seed {seed} is in both {where[seed]} and {folder}")
         theirs.update(seeds)
+        where.update(dict.fromkeys(seeds, folder))
     seeds = sorted(set(mine) & set(theirs), key=int)
     if not seeds:
         against = ", ".join(str(f) for f in args.against)
@@ -845,7 +860,9 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--up-to", type=int, default=None, help="leave out evaluations after this many frames"
     )
-    c = sub.add_parser("compare", help="per-evaluation table of <out> against another folder")
+    c = sub.add_parser(
+        "compare", help="per-evaluation table of <out> against other folders' same seeds"
+    )
     c.add_argument("--out", type=Path, required=True)
     c.add_argument(
         "--against",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -583,10 +584,17 @@ def test_compare_tabulates_each_seed_beside_the_other_folders(tmp_path):
     imitation.main(["compare", "--out", str(here), "--against", str(there), str(kept)])
     table = (here / "compare.md").read_text()
     assert f"against `{there}` and `{kept}` (there)" in table
-    assert "| 100 | 0.200 | 0.100 | 0.400 | 0.300 |" in table  # seed 1 has no logged accuracy
+    assert "| 100 | 0.200 | 0.100 | 0.400 | 0.300 | 0.900 / 0.800 |" in table
+    assert "D accuracy agent / expert, here, seed 1" not in table  # nothing logged for seed 1
     assert "- seed 1, to 100: here 0.400 (1 evaluations), there 0.300 (1)" in table
-    with pytest.raises(SystemExit, match="seeds \\['1'\\] are in more than one"):
-        imitation.main(["compare", "--out", str(here), "--against", str(kept), str(kept)])
+    also = tmp_path / "also"
+    finished(also, "lapal_task_aware", 1, "0,0.1\n")
+    with pytest.raises(SystemExit, match=re.escape(f"seed 1 is in both {kept} and {also}")):
+        imitation.main(["compare", "--out", str(here), "--against", str(kept), str(also)])
+    gail = tmp_path / "gail"
+    finished(gail, "gail", 3, "0,0.1\n")
+    with pytest.raises(SystemExit, match="hold different algorithms"):
+        imitation.main(["compare", "--out", str(here), "--against", str(there), str(gail)])
     other = tmp_path / "other"
     finished(other, "lapal_task_aware", 5, "0,0.0\n")
     with pytest.raises(SystemExit, match="no seed is in both"):
