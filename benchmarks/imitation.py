@@ -129,18 +129,13 @@ def read_summary(run: Path) -> dict | None:
     return summary if isinstance(summary, dict) else None
 
 
-_UNREAD: dict = {}  # wall_stopped's default: the caller has not read the summary
-
-
-def wall_stopped(run: Path, summary: dict | None = _UNREAD) -> dict | None:
+def wall_stopped(run: Path, summary: dict | None) -> dict | None:
     """The summary of a run that ``collector.max_wall_s`` stopped short of its frames, else None.
 
     Such a run wrote a ``summary.json`` (``stopped_by_max_wall_s: true``) but is not finished:
     the harness resumes it and leaves it out of ``results.csv``, like a run without a summary.
-    ``summary`` is what :func:`read_summary` gave, where the caller has read it already.
+    ``summary`` is what :func:`read_summary` gave for the run.
     """
-    if summary is _UNREAD:
-        summary = read_summary(run)
     if summary is None or not summary.get("stopped_by_max_wall_s"):
         return None
     # Only for such a summary: the configs module pulls in torch, which the harness otherwise
@@ -643,8 +638,10 @@ def cmd_compare(args) -> None:
                 f"--against folders hold different algorithms {sorted(algos_there)}: "
                 "pick one with --algo"
             )
-        for seed in sorted(set(theirs) & set(seeds), key=int):
-            raise SystemExit(f"--against: seed {seed} is in both {where[seed]} and {folder}")
+        if clash := sorted(set(theirs) & set(seeds), key=int):
+            raise SystemExit(
+                f"--against: seed {clash[0]} is in both {where[clash[0]]} and {folder}"
+            )
         theirs.update(seeds)
         where.update(dict.fromkeys(seeds, folder))
     seeds = sorted(set(mine) & set(theirs), key=int)

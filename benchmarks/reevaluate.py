@@ -21,6 +21,11 @@ with ``--no-expert``; that expert mean is taken as exact in the standard error, 
 random reference stays the run's), and writes
 ``<out>/reevaluate.csv`` and ``<out>/reevaluate.md``: per run and snapshot, the
 in-training number beside the re-evaluated mean ± its standard error.
+
+"Finished" is the harness's verdict (``imitation.run_state``): a run that
+``collector.max_wall_s`` stopped short of its frames is skipped unless ``--runs`` names
+it (its snapshots are then those of the frames it reached), and a run without a readable
+``summary.json`` (still training, or the file cut off by a crash) is skipped.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import torch
-from imitation import run_algo  # benchmarks/ is on sys.path
+from imitation import read_summary, run_algo, run_state  # benchmarks/ is on sys.path
 from torchrl.envs import TransformedEnv
 
 from torchrl_lapal.data import load_cvae, load_policy
@@ -145,7 +150,11 @@ def reevaluate_run(
     """
     if episodes < 2:
         raise ValueError(f"episodes must be >= 2 (a standard error needs two), got {episodes}")
-    summary = json.loads((run / "summary.json").read_text())
+    summary = read_summary(run)
+    if summary is None:
+        raise FileNotFoundError(
+            f"{run} has no readable summary.json (unfinished, or cut off mid-write by a crash)"
+        )
     config = json.loads((run / "config.json").read_text())
     prefix = SNAPSHOTS[snapshot]
     if not (run / f"{prefix}policy.pt").is_file():
@@ -297,26 +306,54 @@ def main(argv: list[str] | None = None) -> None:
         "--runs",
         nargs="+",
         help="re-evaluate only these run folders (names under runs/); the other runs' rows "
-        "of an earlier reevaluate.csv with the same --episodes and --seed-offset are kept",
+        "of an earlier reevaluate.csv with the same --episodes and --seed-offset are kept; "
+        "a run that collector.max_wall_s stopped short is re-evaluated only where named here",
     )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
     if args.episodes < 2:
         parser.error("--episodes must be >= 2 (a standard error needs two episodes)")
-    runs = sorted(s.parent for s in (args.out / "runs").glob("*/summary.json"))
-    if not runs:
-        sys.exit(f"no finished runs (runs/*/summary.json) under {args.out}")
-    rows, kept, all_finished = [], [], set(runs)
+    folders = {f.parent for f in (args.out / "runs").glob("*/summary.json")}
+    folders |= {f.parent for f in (args.out / "runs").glob("*/eval.csv")}
+    # The harness's own verdict: a summary that collector.max_wall_s stopped short of the
+    # frames, or one cut off mid-write, is not a finished run.
+    states = {run: run_state(run) for run in sorted(folders)}
+    runs = [run for run, (summary, _) in states.items() if summary is not None]
+    stopped = {run: s for run, (_, s) in states.items() if s is not None}
+    rows, kept = [], []
     if args.runs:
-        unknown = sorted(set(args.runs) - {r.name for r in runs})
+        # A run the clock stopped is re-evaluated where it is named: its policies are those
+        # of the frames it reached.
+        named = {r.name: r for r in (*runs, *stopped)}
+        unknown = sorted(set(args.runs) - set(named))
         if unknown:
-            sys.exit(f"--runs {unknown}: no such finished run under {args.out}/runs")
-        runs = [r for r in runs if r.name in args.runs]
+            sys.exit(
+                f"--runs {unknown}: no such finished run (or run stopped by "
+                f"collector.max_wall_s) under {args.out}/runs"
+            )
+        runs = sorted(named[name] for name in set(args.runs))
         kept = earlier_rows(args.out, set(args.runs), args.episodes, args.seed_offset)
         rows = list(kept)  # the re-evaluated runs' rows join rows, not kept
+    elif not runs:
+        sys.exit(f"no finished runs (runs/*/summary.json) under {args.out}")
     torch.set_num_threads(args.threads)
-    for run in sorted({e.parent for e in (args.out / "runs").glob("*/eval.csv")} - all_finished):
-        print(f"skipped: {run} is unfinished (no summary.json)", file=sys.stderr)
+    for run in sorted(set(states) - set(runs)):
+        if run in stopped:
+            print(
+                f"skipped: {run} was stopped by collector.max_wall_s at "
+                f"{stopped[run].get('env_frames')} frames (name it in --runs to re-evaluate "
+                "it there)",
+                file=sys.stderr,
+            )
+        elif not args.runs:
+            print(f"skipped: {run} is unfinished (no readable summary.json)", file=sys.stderr)
+    for run in runs:
+        if run in stopped:
+            print(
+                f"note: {run.name} was stopped by collector.max_wall_s at "
+                f"{stopped[run].get('env_frames')} frames: its snapshots are of those frames",
+                file=sys.stderr,
+            )
     for run in runs:
         config = json.loads((run / "config.json").read_text())
         if args.seed_offset == 2000 and not config.get("eval", {}).get("same_episodes", False):

@@ -417,6 +417,50 @@ def test_reevaluate_standard_error_is_the_sample_std_over_root_n(tmp_path, monke
     assert row["normalized_same_expert"] == pytest.approx(0.3)  # (2.5 - 1) / (6 - 1)
 
 
+def test_reevaluate_takes_the_harness_verdict_on_stopped_and_torn_runs(
+    tmp_path, monkeypatch, capsys
+):
+    """A run the clock stopped short is skipped unless named; a torn summary is unfinished."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import reevaluate
+
+    from torchrl_lapal.trainers.evaluation import EpisodeStats
+
+    frames = {0: 200, 1: 100, 2: 200}
+    for seed, reached in frames.items():
+        run = tmp_path / "runs" / f"E__gail__{seed}"
+        run.mkdir(parents=True)
+        config = {"seed": seed, "env": {"name": "ArmReach-2", "max_episode_steps": 5}}
+        (run / "config.json").write_text(json.dumps({**config, "collector": {"total_frames": 200}}))
+        (run / "eval.csv").write_text(f"env_frames,normalized_return\n0,0.0\n{reached},0.5\n")
+        (run / "policy.pt").write_bytes(b"")
+        summary = {"env_frames": reached, "normalized_return": 0.5, "expert_return": 11.0}
+        summary |= {"random_return": 1.0, "stopped_by_max_wall_s": seed == 1}
+        (run / "summary.json").write_text(json.dumps(summary))
+    (tmp_path / "runs" / "E__gail__2" / "summary.json").write_text('{"env_frames": 2')  # torn
+    monkeypatch.setattr(reevaluate, "load_policy", lambda path: None)
+    returns = torch.tensor([2.0, 4.0], dtype=torch.float64)
+    monkeypatch.setattr(reevaluate, "evaluate_episodes", lambda *a, **k: EpisodeStats(returns))
+    reevaluate.main(["--out", str(tmp_path), "--episodes", "2", "--no-expert"])
+    rows = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
+    assert [(r["run"], r["frames"]) for r in rows] == [("E__gail__0", "200")]
+    err = capsys.readouterr().err
+    assert "E__gail__1 was stopped by collector.max_wall_s at 100 frames" in err
+    assert "E__gail__2 is unfinished (no readable summary.json)" in err
+    named = ["--out", str(tmp_path), "--episodes", "2", "--no-expert", "--runs", "E__gail__1"]
+    reevaluate.main(named)  # named, the stopped run is re-evaluated at the frames it reached
+    rows = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
+    assert sorted((r["run"], r["frames"]) for r in rows) == [
+        ("E__gail__0", "200"),
+        ("E__gail__1", "100"),
+    ]
+    assert "its snapshots are of those frames" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="no such finished run"):
+        reevaluate.main([*named[:-1], "E__gail__2"])
+    with pytest.raises(FileNotFoundError, match=r"no readable summary\.json"):
+        reevaluate.reevaluate_run(tmp_path / "runs" / "E__gail__2", "final", 2)
+
+
 def test_tidy_curves_recompute_the_normalized_return_from_the_returns(tmp_path):
     """eval.csv rounds to 4 decimals; the tables' 3 come from the returns, not from that."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
