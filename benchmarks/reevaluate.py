@@ -139,7 +139,10 @@ def reevaluate_run(
     seed_offset: int = 3000,
     expert_return: float | None = None,
 ) -> dict:
-    """One snapshot of one finished run, ``episodes`` deterministic episodes.
+    """One snapshot of one run, ``episodes`` deterministic episodes.
+
+    The run has a summary: it finished, or ``collector.max_wall_s`` stopped it (its
+    snapshots are then those of the frames it reached).
 
     The env is seeded with the run's seed + ``seed_offset``: 3000 draws episodes none of
     the run's evaluations saw; 2000 replays its own evaluation episodes (those of a run
@@ -263,13 +266,21 @@ def write_table(
     key = "normalized_same_expert" if same else "normalized_return"
     against = "the expert on the same episodes" if same else "the runs' references"
     for algo in sorted({r["algo"] for r in rows}, reverse=True):  # lapal before gail
-        finals = [r[key] for r in rows if r["snapshot"] == "final" and r["algo"] == algo]
+        final_rows = [r for r in rows if r["snapshot"] == "final" and r["algo"] == algo]
+        finals = [r[key] for r in final_rows]
         if len(finals) > 1:
             mean, std = statistics.mean(finals), statistics.pstdev(finals)
+            frames = sorted({int(r["frames"]) for r in final_rows})
             lines += [
                 "",
                 f"{algo}, final snapshots re-evaluated against {against}: {mean:.3f} ± "
-                f"{std:.3f} over {len(finals)} runs (mean ± std over runs).",
+                f"{std:.3f} over {len(finals)} runs (mean ± std over runs"
+                + (
+                    f"; their frames differ: {frames[0]:,} to {frames[-1]:,}"
+                    if len(frames) > 1
+                    else ""
+                )
+                + ").",
             ]
     text = "\n".join(lines) + "\n"
     (out / "reevaluate.md").write_text(text)
@@ -334,10 +345,10 @@ def main(argv: list[str] | None = None) -> None:
         runs = sorted(named[name] for name in set(args.runs))
         kept = earlier_rows(args.out, set(args.runs), args.episodes, args.seed_offset)
         rows = list(kept)  # the re-evaluated runs' rows join rows, not kept
-    elif not runs:
-        sys.exit(f"no finished runs (runs/*/summary.json) under {args.out}")
-    torch.set_num_threads(args.threads)
+    kept_runs = {r["run"] for r in kept}
     for run in sorted(set(states) - set(runs)):
+        if states[run][0] is not None or run.name in kept_runs:  # finished, or a kept row
+            continue
         if run in stopped:
             print(
                 f"skipped: {run} was stopped by collector.max_wall_s at "
@@ -345,8 +356,18 @@ def main(argv: list[str] | None = None) -> None:
                 "it there)",
                 file=sys.stderr,
             )
-        elif not args.runs:
+        else:
             print(f"skipped: {run} is unfinished (no readable summary.json)", file=sys.stderr)
+    if not runs:
+        sys.exit(
+            f"no finished runs under {args.out}/runs"
+            + (
+                f" ({len(stopped)} stopped by collector.max_wall_s: name them with --runs)"
+                if stopped
+                else ""
+            )
+        )
+    torch.set_num_threads(args.threads)
     for run in runs:
         if run in stopped:
             print(

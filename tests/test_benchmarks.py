@@ -445,8 +445,8 @@ def test_reevaluate_takes_the_harness_verdict_on_stopped_and_torn_runs(
     rows = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
     assert [(r["run"], r["frames"]) for r in rows] == [("E__gail__0", "200")]
     err = capsys.readouterr().err
-    assert "E__gail__1 was stopped by collector.max_wall_s at 100 frames" in err
-    assert "E__gail__2 is unfinished (no readable summary.json)" in err
+    assert "skipped: " + str(tmp_path / "runs" / "E__gail__1") + " was stopped" in err
+    assert "at 100 frames" in err and "E__gail__2 is unfinished (no readable summary" in err
     named = ["--out", str(tmp_path), "--episodes", "2", "--no-expert", "--runs", "E__gail__1"]
     reevaluate.main(named)  # named, the stopped run is re-evaluated at the frames it reached
     rows = list(csv.DictReader((tmp_path / "reevaluate.csv").open()))
@@ -454,11 +454,24 @@ def test_reevaluate_takes_the_harness_verdict_on_stopped_and_torn_runs(
         ("E__gail__0", "200"),
         ("E__gail__1", "100"),
     ]
-    assert "its snapshots are of those frames" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "E__gail__1 was stopped by collector.max_wall_s at 100 frames: its snapshots" in err
+    assert "E__gail__2 is unfinished" in err and "E__gail__0" not in err
+    assert "their frames differ: 100 to 200" in (tmp_path / "reevaluate.md").read_text()
+    reevaluate.main([*named[:-1], "E__gail__0"])  # the stopped run's row is kept, not skipped
+    err = capsys.readouterr().err
+    assert "E__gail__1" not in err and "E__gail__2 is unfinished" in err
     with pytest.raises(SystemExit, match="no such finished run"):
         reevaluate.main([*named[:-1], "E__gail__2"])
     with pytest.raises(FileNotFoundError, match=r"no readable summary\.json"):
         reevaluate.reevaluate_run(tmp_path / "runs" / "E__gail__2", "final", 2)
+    for seed in (0, 1):  # nothing finished: the exit names the stopped runs
+        (tmp_path / "runs" / f"E__gail__{seed}" / "summary.json").unlink()
+    (tmp_path / "runs" / "E__gail__2" / "summary.json").write_text(
+        json.dumps({"env_frames": 100, "stopped_by_max_wall_s": True})
+    )
+    with pytest.raises(SystemExit, match=r"1 stopped by collector\.max_wall_s: name them"):
+        reevaluate.main(["--out", str(tmp_path), "--episodes", "2", "--no-expert"])
 
 
 def test_tidy_curves_recompute_the_normalized_return_from_the_returns(tmp_path):
