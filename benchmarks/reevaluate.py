@@ -375,7 +375,6 @@ def main(argv: list[str] | None = None) -> None:
                 f"{stopped[run].get('env_frames')} frames: its snapshots are of those frames",
                 file=sys.stderr,
             )
-    for run in runs:
         config = json.loads((run / "config.json").read_text())
         if args.seed_offset == 2000 and not config.get("eval", {}).get("same_episodes", False):
             print(
